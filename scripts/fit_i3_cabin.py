@@ -1,0 +1,360 @@
+"""Identify the BMW i3's cabin and the pack's heat paths from the TU Munich logs (issue 12).
+
+Usage (from the project root)::
+
+    python3 scripts/fit_i3_cabin.py --data ../shared/data/bmw-i3-tum [--json OUT.json]
+
+Reads the trips in place with pandas (the cabin sensor, heater and A/C power, ambient, pack
+temperature and current; 5 s means) and fits, on the fit trips of ``docs/validation.md``
+(winter B02, B05, B11, B16, B18, B20, B22, B24; summer A01, A03, ..., A23), validating on the
+others:
+
+1. **heater-to-pack fraction** ``f``: the pack's heat balance of the preset
+   (``C dT/dt = UA (T_amb - T) + R i^2 - Q0 + f P_heater``) with only ``f`` free, on the
+   winter fit trips' pack temperature (measured current);
+2. **cabin capacity and conductance** ``C_cab``, ``UA_cab`` and the internal gain ``Q_int``
+   (occupants, fan, electronics): ``C_cab dT/dt = UA_cab (T_amb - T) + Q_int + (1 - f) P_heater``
+   (PTC heater, COP 1), on the winter fit trips' cabin sensor; the sensor reads a floor of
+   10.0 C when colder, so a trip starts at its first sample above the floor;
+3. **A/C**: the cooling COP times the cabin's share of it, ``COP_cab``, and the solar gain
+   ``Q_solar``: ``C_cab dT/dt = UA_cab (T_amb - T) + Q_int + Q_solar - COP_cab P_ac`` on the
+   summer fit trips (``C_cab``, ``UA_cab`` and ``Q_int`` from step 2); the sensor's ceiling
+   (39.8 C) ends a trip's start the same way as the floor;
+4. **chiller**: the heat the refrigerant removes from the pack on TripA07 while the
+   active-cooling rule of ``identify.screen`` holds (A/C >= 1000 W, pack >= 30 C), as a constant
+   ``Q_chiller`` (the BTMS thermostat's cooling power), and its share of the A/C power;
+5. **controller**: the set point tracked (the overview's target, 22 C in every winter trip,
+   plus the sensor's steady offset), the heater's maximum power (99th percentile of the
+   logged heater power), and the controller's time constant, fitted so that the modelled
+   heater power follows the logged one on the winter fit trips.
+
+Intervals: 95 % percentile intervals of a bootstrap over trips (each replicate refits on fit
+trips drawn with replacement; ``--boot`` replicates). The model is written out here with
+NumPy (exact step per sample with the coefficients held over it) and shares no code with the
+package; ``evtherm validate --hvac model`` then checks the package's cabin against the logs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import least_squares
+
+ROOT = Path(__file__).resolve().parents[1]
+SUMMER_FIT = [f"TripA{n:02d}" for n in range(1, 25, 2)]
+SUMMER_VAL = [f"TripA{n:02d}" for n in range(2, 25, 2)]
+WINTER_FIT = [f"TripB{n}" for n in ("02", "05", "11", "16", "18", "20", "22", "24")]
+WINTER_VAL = [f"TripB{n}" for n in ("03", "06", "13", "17", "19", "21", "23")]
+DT_S = 5.0
+SENSOR_FLOOR_C = 10.0
+SENSOR_CEILING_C = 39.8
+#: the preset's pack heat balance (src/evtherm/presets/bmw-i3-60ah.toml, thermal rows)
+PACK_C_J_K = 220000.0
+PACK_UA_W_K = 17.769842933175507
+PACK_R_OHM = 0.11455390022503725
+PACK_Q0_W = -8.64495671654839
+#: identify.screen's active-cooling rule
+COOLING_AC_W, COOLING_FROM_C = 1000.0, 30.0
+#: a 5 s mean of the heater channel above this is a spike of the channel, clipped [W]
+HEATER_PLAUSIBLE_W = 7000.0
+
+CHANNELS = {
+    "time": "Time [s]",
+    "cabin": "Cabin Temperature Sensor",
+    "ambient": "Ambient Temperature",
+    "heater_kw": "Heating Power CAN",
+    "ac_kw": "AirCon Power",
+    "pack": "Battery Temperature",
+    "current": "Battery Current",
+    "speed": "Velocity",
+}
+
+
+def load(data: Path, trip: str) -> dict[str, np.ndarray]:
+    """One trip as 5 s means (current: discharge positive)."""
+    raw = pd.read_csv(data / f"{trip}.csv.gz", sep=";", encoding="latin-1")
+    out = {}
+    for key, prefix in CHANNELS.items():
+        cols = [c for c in raw.columns if c.lower().startswith(prefix.lower())]
+        if not cols:
+            raise SystemExit(f"{trip}: no column starting with {prefix!r}")
+        out[key] = raw[cols[0]].to_numpy(dtype=float)
+    bins = np.floor(out["time"] / DT_S).astype(int)
+    frame = pd.DataFrame(out).groupby(bins).mean()
+    d = {k: frame[k].to_numpy() for k in frame.columns}
+    d["time"] = frame.index.to_numpy() * DT_S
+    # TripB02's CAN channel has spikes to 38 kW; the i3's heater draws at most about 7 kW
+    d["heater_W"] = np.clip(d.pop("heater_kw") * 1000.0, 0.0, HEATER_PLAUSIBLE_W)
+    d["ac_W"] = np.clip(d.pop("ac_kw") * 1000.0, 0.0, None)
+    d["current"] = -d["current"]
+    d["name"] = trip
+    return d
+
+
+def exact_path(t0, tau, eta, dt):
+    """``T_{k+1} = T_k + (tau_k - eta T_k) dt phi(-eta dt)``, eta constant > 0."""
+    decay = math.exp(-eta * dt)
+    out = np.empty(len(tau) + 1)
+    out[0] = t0
+    steady = tau / eta
+    for k in range(len(tau)):
+        out[k + 1] = steady[k] + (out[k] - steady[k]) * decay
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# 1. heater-to-pack fraction
+# ------------------------------------------------------------------------------------------
+def pack_path(d, fraction, chiller_W=0.0, chill=None):
+    i = d["current"][:-1]
+    heat = (
+        PACK_UA_W_K * d["ambient"][:-1]
+        + PACK_R_OHM * i * i
+        - PACK_Q0_W
+        + fraction * d["heater_W"][:-1]
+        - (chiller_W * chill[:-1] if chill is not None else 0.0)
+    )
+    return exact_path(d["pack"][0], heat / PACK_C_J_K, PACK_UA_W_K / PACK_C_J_K, DT_S)[
+        : len(d["time"])
+    ]
+
+
+def fit_fraction(trips):
+    def res(x):
+        return np.concatenate([pack_path(d, x[0]) - d["pack"] for d in trips])
+
+    return float(least_squares(res, [0.1], bounds=([0.0], [1.0])).x[0])
+
+
+# ------------------------------------------------------------------------------------------
+# 2, 3. cabin
+# ------------------------------------------------------------------------------------------
+def usable_start(d):
+    """First sample off the sensor's floor and ceiling (its reading is then the state)."""
+    ok = (d["cabin"] > SENSOR_FLOOR_C + 0.05) & (d["cabin"] < SENSOR_CEILING_C - 0.05)
+    idx = np.flatnonzero(ok)
+    return int(idx[0]) if len(idx) else None
+
+
+def cabin_path(d, c_cab, ua_cab, q_int, heat_share, cop_ac=0.0, q_solar=0.0, start=0):
+    q = (
+        ua_cab * d["ambient"][start:-1]
+        + q_int
+        + q_solar
+        + heat_share * d["heater_W"][start:-1]
+        - cop_ac * d["ac_W"][start:-1]
+    )
+    return exact_path(d["cabin"][start], q / c_cab, ua_cab / c_cab, DT_S)
+
+
+def fit_winter_cabin(trips, fraction):
+    starts = [usable_start(d) for d in trips]
+
+    def res(x):
+        c_cab, ua, q_int = x[0] * 1e5, x[1] * 100.0, x[2] * 100.0  # scaled
+        return np.concatenate(
+            [
+                cabin_path(d, c_cab, ua, q_int, 1.0 - fraction, start=s) - d["cabin"][s:]
+                for d, s in zip(trips, starts, strict=True)
+                if s is not None
+            ]
+        )
+
+    sol = least_squares(res, [1.0, 0.5, 1.0], bounds=([0.01, 0.01, 0.0], [50.0, 20.0, 5.0]))
+    return sol.x[0] * 1e5, sol.x[1] * 100.0, sol.x[2] * 100.0
+
+
+def fit_summer_cabin(trips, c_cab, ua, q_int):
+    starts = [usable_start(d) for d in trips]
+
+    def res(x):
+        cop, q_solar = x[0], x[1] * 100.0
+        parts = []
+        for d, s in zip(trips, starts, strict=True):
+            if s is None:
+                continue
+            model = cabin_path(d, c_cab, ua, q_int, 1.0, cop, q_solar, start=s)
+            meas = d["cabin"][s:]
+            ok = meas < SENSOR_CEILING_C - 0.05
+            parts.append((model - meas)[ok])
+        return np.concatenate(parts)
+
+    sol = least_squares(res, [1.0, 1.0], bounds=([0.0, 0.0], [10.0, 30.0]))
+    return float(sol.x[0]), float(sol.x[1] * 100.0)
+
+
+# ------------------------------------------------------------------------------------------
+# 4. chiller (TripA07)
+# ------------------------------------------------------------------------------------------
+def chill_mask(d):
+    return ((d["ac_W"] >= COOLING_AC_W) & (d["pack"] >= COOLING_FROM_C)).astype(float)
+
+
+def fit_chiller(d, fraction):
+    chill = chill_mask(d)
+
+    def res(x):
+        return pack_path(d, fraction, x[0] * 1000.0, chill) - d["pack"]
+
+    sol = least_squares(res, [0.5], bounds=([0.0], [20.0]))
+    q = float(sol.x[0] * 1000.0)
+    ac_on = float(np.mean(d["ac_W"][chill > 0])) if chill.any() else math.nan
+    return q, ac_on, float(np.mean(chill) * (d["time"][-1] - d["time"][0]))
+
+
+# ------------------------------------------------------------------------------------------
+# 5. controller: Q = UA (T - T_amb) - Q_int + C/tau_ctrl (T_set - T), within [0, Q_max]
+# ------------------------------------------------------------------------------------------
+def controlled(d, c_cab, ua, q_int, share, setpoint, tau_ctrl, q_max, start=0):
+    """The model mode: cabin and heater power from the ambient and the set point alone."""
+    n = len(d["time"]) - start
+    cab = np.empty(n)
+    heater = np.empty(n)
+    cab[0] = d["cabin"][start]
+    eta = ua / c_cab
+    decay = math.exp(-eta * DT_S)
+    for k in range(n):
+        amb = d["ambient"][start + k]
+        want = ua * (cab[k] - amb) - q_int + c_cab / tau_ctrl * (setpoint - cab[k])
+        q_cab = min(max(want, 0.0), q_max * share)
+        heater[k] = q_cab / share
+        if k + 1 < n:
+            steady = (ua * amb + q_int + q_cab) / ua
+            cab[k + 1] = steady + (cab[k] - steady) * decay
+    return cab, heater
+
+
+def fit_controller(trips, c_cab, ua, q_int, share, setpoint, q_max):
+    def res(x):
+        parts = []
+        for d in trips:
+            _, heater = controlled(d, c_cab, ua, q_int, share, setpoint, x[0] * 100.0, q_max)
+            parts.append((heater - d["heater_W"]) / 1000.0)
+        return np.concatenate(parts)
+
+    sol = least_squares(res, [3.0], bounds=([0.05], [100.0]))
+    return float(sol.x[0] * 100.0)
+
+
+def fit_all(winter, summer, a07):
+    f = fit_fraction(winter)
+    c_cab, ua, q_int = fit_winter_cabin(winter, f)
+    cop_ac, q_solar = fit_summer_cabin(summer, c_cab, ua, q_int)
+    q_chiller, ac_on, _ = fit_chiller(a07, f)
+    steady = np.concatenate([d["cabin"][len(d["cabin"]) // 2 :] for d in winter])
+    setpoint = float(np.median(steady))
+    q_max = float(np.median([np.percentile(d["heater_W"], 99) for d in winter]))
+    tau = fit_controller(winter, c_cab, ua, q_int, 1.0 - f, setpoint, q_max)
+    return {
+        "heater_to_pack_fraction": f,
+        "cabin_heat_capacity_J_K": c_cab,
+        "cabin_conductance_W_K": ua,
+        "cabin_internal_gain_W": q_int,
+        "ac_cabin_cop": cop_ac,
+        "solar_gain_W": q_solar,
+        "chiller_heat_W": q_chiller,
+        "chiller_share_of_ac": q_chiller / (cop_ac * ac_on) if cop_ac > 0 else math.nan,
+        "setpoint_tracked_C": setpoint,
+        "heater_max_W": q_max,
+        "control_time_constant_s": tau,
+    }
+
+
+def rmse(a, b):
+    return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
+
+
+def evaluate(fit, trips, *, winter):
+    rows = []
+    f = fit["heater_to_pack_fraction"]
+    for d in trips:
+        s = usable_start(d)
+        if s is None:
+            continue
+        c, ua, qi = (
+            fit["cabin_heat_capacity_J_K"],
+            fit["cabin_conductance_W_K"],
+            fit["cabin_internal_gain_W"],
+        )
+        if winter:
+            logged = cabin_path(d, c, ua, qi, 1.0 - f, start=s)
+            cab, heater = controlled(
+                d, c, ua, qi, 1.0 - f, fit["setpoint_tracked_C"],
+                fit["control_time_constant_s"], fit["heater_max_W"], start=s,
+            )  # fmt: skip
+            mean_heater = float(np.mean(d["heater_W"][s:]))
+            rows.append(
+                {
+                    "trip": d["name"],
+                    "cabin_rmse_logged_C": rmse(logged, d["cabin"][s:]),
+                    "cabin_rmse_model_C": rmse(cab, d["cabin"][s:]),
+                    "heater_rmse_pct_of_mean": 100 * rmse(heater, d["heater_W"][s:]) / mean_heater,
+                    "heater_energy_error_pct": 100
+                    * (np.sum(heater) - np.sum(d["heater_W"][s:]))
+                    / np.sum(d["heater_W"][s:]),
+                    "pack_rmse_C": rmse(pack_path(d, f), d["pack"]),
+                    "pack_rmse_no_heating_C": rmse(pack_path(d, 0.0), d["pack"]),
+                }
+            )
+        else:
+            logged = cabin_path(
+                d, c, ua, qi, 1.0, fit["ac_cabin_cop"], fit["solar_gain_W"], start=s
+            )
+            meas = d["cabin"][s:]
+            ok = meas < SENSOR_CEILING_C - 0.05
+            rows.append({"trip": d["name"], "cabin_rmse_logged_C": rmse(logged[ok], meas[ok])})
+    return rows
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data" / "bmw-i3-tum")
+    ap.add_argument("--boot", type=int, default=100, help="bootstrap replicates over trips")
+    ap.add_argument("--json", type=Path, default=None, help="write the results here")
+    ap.add_argument("--seed", type=int, default=12)
+    args = ap.parse_args(argv)
+    trips = {t: load(args.data, t) for t in SUMMER_FIT + SUMMER_VAL + WINTER_FIT + WINTER_VAL}
+    winter = [trips[t] for t in WINTER_FIT]
+    summer = [trips[t] for t in SUMMER_FIT]
+    a07 = trips["TripA07"]
+    fit = fit_all(winter, summer, a07)
+    rng = np.random.default_rng(args.seed)
+    boots = []
+    for _ in range(args.boot):
+        w = [winter[i] for i in rng.integers(0, len(winter), len(winter))]
+        s = [summer[i] for i in rng.integers(0, len(summer), len(summer))]
+        boots.append(fit_all(w, s, a07))
+    intervals = {
+        k: [float(np.percentile([b[k] for b in boots], q)) if boots else math.nan
+            for q in (2.5, 97.5)]
+        for k in fit
+    }  # fmt: skip
+    print(f"{'parameter':28s} {'value':>12s}   95 % interval (bootstrap over trips, n={args.boot})")
+    for k, v in fit.items():
+        lo, hi = intervals[k]
+        print(f"{k:28s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]")
+    report = {
+        "fit": fit,
+        "interval_95": intervals,
+        "bootstrap": args.boot,
+        "winter_fit": evaluate(fit, winter, winter=True),
+        "winter_validation": evaluate(fit, [trips[t] for t in WINTER_VAL], winter=True),
+        "summer_fit": evaluate(fit, summer, winter=False),
+        "summer_validation": evaluate(fit, [trips[t] for t in SUMMER_VAL], winter=False),
+    }
+    for part in ("winter_fit", "winter_validation", "summer_fit", "summer_validation"):
+        print(f"\n{part}:")
+        for r in report[part]:
+            cells = (f"{k}={v:.3f}" if isinstance(v, float) else v for k, v in r.items())
+            print("  " + "  ".join(cells))
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=1))
+
+
+if __name__ == "__main__":
+    main()
