@@ -134,7 +134,7 @@ def evtherm_timings(cycle, params, repeats: int) -> dict:
     zero, one = np.zeros(1), np.ones(1)
     args = (
         time_s, speed, acceleration_backward(time_s, speed), zero, one, zero, 0, zero, 0,
-        np.array([params.powertrain.aux_current_A]), 0, np.full(n, 22.0), 1,
+        zero, 0, np.array([params.powertrain.aux_current_A]), 0, np.full(n, 22.0), 1,
         *pressure_channel(cycle), zero, False, one, 0, layout.ocv_table(params),
         layout.pack_scalars(params), layout.pack_vehicle(params),
         22.0, 97.0, layout.INTEGRATOR_EXACT, layout.ON_INFEASIBLE_STOP, True,

@@ -156,7 +156,7 @@ def test_row_with_every_term_on_equals_the_numpy_chain(term):
         h = RNG.uniform(0, 3000)
         pressure = float(pressure_at_elevation_Pa(h)) if own else math.nan
         got = row(c, 1, 0, 0, temperature, soc, u_curve, 0.0, speed, accel, sin_g, cos_g, 0.0,
-                  extra, ambient, pressure, 1.0, 0.0, False, True, True, True)  # fmt: skip
+                  extra, ambient, pressure, 1.0, 0.0, False, True, True, True, 0.0)  # fmt: skip
         (_, _, _, force, current, _, _, voltage, tau, eta, u_oc, factor, rho, limit) = got
         # the NumPy chain
         b = p.battery

@@ -870,6 +870,7 @@ def run_arrays(
         g_stride,
         power,
         p_stride,
+        *((cycle.heat_W, 1) if cycle.heat_W is not None else (_ZERO, 0)),
         packed.vehicle[0, core.V_AUX_CURRENT_A :],
         0,
         ambient,

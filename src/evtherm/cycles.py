@@ -55,7 +55,7 @@ PAPER_SEQUENCE_RAMP_S = 20.0
 
 _CHANNELS = (
     "grade", "ambient_C", "wind_mps", "current_A", "aux_power_W", "aux_current_A", "btms_enable",
-    "elevation_m",
+    "elevation_m", "heat_W",
 )  # fmt: skip
 
 
@@ -87,6 +87,9 @@ class Cycle:
         Elevation above sea level [m]: the air pressure of the air density when
         ``vehicle.air_density_from_ambient = 1`` (else ``vehicle.elevation_m``). The grade is
         its own channel.
+    heat_W : numpy.ndarray or None
+        Heat into the pack from outside its own balance [W] (measured, e.g. the share of a
+        heater loop), added to the pack's heat balance.
     until_empty : bool
         A synthetic drive that should run until the SOC floor (its length is only a cap).
     """
@@ -103,6 +106,7 @@ class Cycle:
     aux_current_A: np.ndarray | None = None
     btms_enable: np.ndarray | None = None
     elevation_m: np.ndarray | None = None
+    heat_W: np.ndarray | None = None
     until_empty: bool = False
     meta: dict = field(default_factory=dict)
 
@@ -662,4 +666,5 @@ def _trim(cyc: Cycle, duration_s: float | None) -> Cycle:
         ambient_C=cut(cyc.ambient_C), wind_mps=cut(cyc.wind_mps), current_A=cut(cyc.current_A),
         aux_power_W=cut(cyc.aux_power_W), aux_current_A=cut(cyc.aux_current_A),
         btms_enable=cut(cyc.btms_enable), elevation_m=cut(cyc.elevation_m),
+        heat_W=cut(cyc.heat_W),
     )  # fmt: skip

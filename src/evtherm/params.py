@@ -1,8 +1,9 @@
 """Parameter groups, validation, presets and TOML files.
 
 A parameter set (:class:`Params`) has one group per model part: ``vehicle``, ``powertrain``,
-``battery``, ``thermal`` and ``btms``. Keys are the contract of ``../shared/docs/architecture.md``
-(``vehicle.mass_kg``, ``thermal.conductance_W_K``, ...); every key carries its unit in its name.
+``battery``, ``thermal``, ``btms`` and ``hvac`` (the cabin and its climate control). Keys are
+the contract of ``../shared/docs/architecture.md`` (``vehicle.mass_kg``,
+``thermal.conductance_W_K``, ...); every key carries its unit in its name.
 
 In a TOML file a value is either a plain number or an inline table that also says where it comes
 from, ``mass_kg = { value = 1285, source = "paper, Table 2" }``. Presets use the second form so
@@ -319,6 +320,83 @@ class BtmsParams:
         _within("btms.coolant_C", self.coolant_C, -60.0, 80.0)
 
 
+#: Ambient range over which a COP line must stay positive (and where it is evaluated) [C].
+HVAC_COP_AMBIENT_RANGE_C = (-40.0, 60.0)
+
+
+@dataclass(frozen=True)
+class HvacParams:
+    """The cabin and its climate control, and the heater's path into the pack (issue 12).
+
+    Off unless ``enabled = 1``: the cabin is one lumped mass,
+    ``C_cab dT_cab/dt = UA_cab (T_amb - T_cab) + Q_solar + Q_internal + Q_cabin``, integrated
+    exactly over each step with the heat held from its start (as the pack). The controller asks
+    for ``Q = UA_cab (T_cab - T_amb) - Q_solar - Q_internal + C_cab/tau (T_set - T_cab)`` (hold
+    the cabin against its losses and close the gap with time constant ``tau``), which the heater
+    (``Q > 0``, up to ``heater_max_W`` of heat) or the A/C (``Q < 0``, up to ``ac_max_W``)
+    delivers. The heater's heat goes a share ``heater_to_pack_fraction`` into the pack and the
+    rest into the cabin (the BMW i3's coolant loop); its electrical power is the heat over
+    ``COP_h(T_amb) = heater_cop_at_0C + heater_cop_per_K T_amb`` (a PTC heater: 1 and 0; a heat
+    pump: above 1, rising with the ambient), the A/C's over
+    ``COP_c(T_amb) = ac_cop_at_25C + ac_cop_per_K (T_amb - 25)``; both COPs are evaluated at the
+    ambient clamped to -40..60 C and must be positive there. The electrical power is drawn from
+    the pack (added to the demand, ``hvac_power_W``).
+
+    ``heater_to_pack_fraction`` also applies with the cabin off, to a drive's measured heater
+    power (``evtherm validate --hvac logged``: the heat input of ``--heating-gain``).
+    """
+
+    enabled: float = 0.0
+    setpoint_C: float = 22.0
+    cabin_heat_capacity_J_K: float = 100000.0
+    cabin_conductance_W_K: float = 75.0
+    cabin_initial_C: float | None = None
+    solar_gain_W: float = 0.0
+    internal_gain_W: float = 0.0
+    control_time_constant_s: float = 180.0
+    heater_max_W: float = 5500.0
+    ac_max_W: float = 4000.0
+    heater_cop_at_0C: float = 1.0
+    heater_cop_per_K: float = 0.0
+    ac_cop_at_25C: float = 2.5
+    ac_cop_per_K: float = 0.0
+    heater_to_pack_fraction: float = 0.0
+
+    def validate(self) -> None:
+        _flag("hvac.enabled", self.enabled)
+        _within("hvac.setpoint_C", self.setpoint_C, 10.0, 35.0)
+        _positive("hvac.cabin_heat_capacity_J_K", self.cabin_heat_capacity_J_K)
+        _positive("hvac.cabin_conductance_W_K", self.cabin_conductance_W_K)
+        if self.cabin_initial_C is not None:
+            _within("hvac.cabin_initial_C", self.cabin_initial_C, -80.0, 90.0)
+        _non_negative("hvac.solar_gain_W", self.solar_gain_W)
+        _finite("hvac.internal_gain_W", self.internal_gain_W)
+        _positive("hvac.control_time_constant_s", self.control_time_constant_s)
+        _non_negative("hvac.heater_max_W", self.heater_max_W)
+        _non_negative("hvac.ac_max_W", self.ac_max_W)
+        low, high = HVAC_COP_AMBIENT_RANGE_C
+        for name, at, slope, ref in (
+            ("heater_cop", self.heater_cop_at_0C, self.heater_cop_per_K, 0.0),
+            ("ac_cop", self.ac_cop_at_25C, self.ac_cop_per_K, 25.0),
+        ):
+            key = f"hvac.{name}_at_{'0C' if ref == 0.0 else '25C'}"
+            _positive(key, at)
+            _finite(f"hvac.{name}_per_K", slope)
+            worst = min(at + slope * (low - ref), at + slope * (high - ref))
+            if worst <= 0:
+                raise ParameterError(
+                    f"hvac.{name}_per_K = {_show(slope)}: the COP {_show(at)} + {_show(slope)}"
+                    f"*(T - {ref:g}) falls to {_show(worst)} within {low:g}..{high:g} C; "
+                    "expected a COP > 0 over that range"
+                )
+        _within("hvac.heater_to_pack_fraction", self.heater_to_pack_fraction, 0.0, 1.0)
+        if self.enabled and self.heater_to_pack_fraction >= 1.0 and self.heater_max_W > 0:
+            raise ParameterError(
+                "hvac.heater_to_pack_fraction = 1: no heater heat would reach the cabin; "
+                "expected a value in [0, 1) with hvac.enabled = 1"
+            )
+
+
 def _flag(where: str, value: float) -> None:
     if value not in (0.0, 1.0):
         raise ParameterError(f"{where} = {value!r}: expected 0 (off) or 1 (on)")
@@ -368,6 +446,7 @@ GROUPS: dict[str, type] = {
     "battery": BatteryParams,
     "thermal": ThermalParams,
     "btms": BtmsParams,
+    "hvac": HvacParams,
 }
 
 #: Keys whose value is not a scalar number.
@@ -383,6 +462,7 @@ class Params:
     battery: BatteryParams = field(default_factory=BatteryParams)
     thermal: ThermalParams = field(default_factory=ThermalParams)
     btms: BtmsParams = field(default_factory=BtmsParams)
+    hvac: HvacParams = field(default_factory=HvacParams)
     name: str = "custom"
     description: str = ""
     sources: dict[str, str] = field(default_factory=dict)
@@ -428,6 +508,10 @@ class Params:
                     "battery.discharge_limit_floor_fraction"}  # fmt: skip
         if not (charge or discharge):
             out |= {"battery.limit_cold_C", "battery.limit_warm_C"}
+        if not self.hvac.enabled:
+            out |= {f"hvac.{f.name}" for f in fields(HvacParams)}
+            if self.hvac.heater_to_pack_fraction != 0.0:
+                out.discard("hvac.heater_to_pack_fraction")
         return out
 
     def get(self, key: str) -> Any:

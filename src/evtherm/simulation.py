@@ -217,12 +217,16 @@ def simulate(
     else:
         btms_enable, btms_stride = _ONE, 0
     pressure, pressure_stride = pressure_channel(cycle)
+    if cycle.heat_W is not None:
+        heat, heat_stride = np.ascontiguousarray(cycle.heat_W, dtype=float), 1
+    else:
+        heat, heat_stride = _ZERO, 0
     out = np.empty((L.N_OUTPUTS, n))
     summary_vector = np.empty(L.N_SUMMARY)
     rows, status, infeasible_row, floor_row = engine_compile.kernel("run", jit, steps=n)(
-        time_s, speed, accel, sin_g, cos_g, wind_arr, g_stride, extra, extra_stride,
-        aux_current, aux_stride, ambient, 1, pressure, pressure_stride, measured, use_measured,
-        btms_enable, btms_stride,
+        time_s, speed, accel, sin_g, cos_g, wind_arr, g_stride, extra, extra_stride, heat,
+        heat_stride, aux_current, aux_stride, ambient, 1, pressure, pressure_stride, measured,
+        use_measured, btms_enable, btms_stride,
         ocv_table(params), scalars, pack_vehicle(params), float(t0_C), soc0,
         integrator_code, on_infeasible_code,
         True if stop_at_floor is None else bool(stop_at_floor), out, True, summary_vector,
@@ -278,7 +282,13 @@ def simulate(
         "air_density_kg_m3": out[L.O_AIR_DENSITY],
         "regen_limited": (limit == L.LIMIT_REGEN).astype(np.int8),
         "trace_miss": (limit == L.LIMIT_TRACE_MISS).astype(np.int8),
+        # the cabin and its climate control (issue 12): 0 with the cabin off (cabin_C below)
+        "hvac_power_W": out[L.O_HVAC_ELEC],
+        "hvac_heat_W": out[L.O_HVAC_HEAT],
+        "heat_to_pack_W": out[L.O_HEAT_TO_PACK],
     }
+    if params.hvac.enabled:
+        columns["cabin_C"] = out[L.O_CABIN]
     frame = columns
     warnings = list(cycle.meta.get("warnings", []))
     status_name = L.STATUS_NAMES[status]
@@ -415,6 +425,9 @@ def summarise(sv, time_s, params: Params, cycle: Cycle, status: str, warnings: l
     summary["current_min_A"] = float(sv[L.S_CURRENT_MIN])
     summary["current_rms_A"] = math.sqrt(sv[L.S_CURRENT_SQ_SUM] / rows)
     summary["btms_energy_kWh"] = float(sv[L.S_BTMS_ENERGY_J]) / 3.6e6
+    summary["hvac_energy_kWh"] = float(sv[L.S_HVAC_ENERGY_J]) / 3.6e6
+    cabin_last = float(sv[L.S_CABIN_LAST])
+    summary["cabin_final_C"] = cabin_last if math.isfinite(cabin_last) else None
     summary["trace_miss_s"] = float(sv[L.S_TRACE_MISS_S])
     summary["regen_limited_s"] = float(sv[L.S_REGEN_LIMITED_S])
     summary["preset"] = params.name

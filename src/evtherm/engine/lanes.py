@@ -19,6 +19,7 @@ from ..constants import PHI_SERIES_LIMIT
 from .layout import (
     INTEGRATOR_EXACT,
     K_AIR_DENSITY,
+    K_CABIN,
     K_CUTOFF_V,
     K_I0,
     K_I_CUTOFF,
@@ -33,12 +34,16 @@ from .layout import (
     O_AIR_DENSITY,
     O_BTMS_ELEC,
     O_BTMS_HEAT,
+    O_CABIN,
     O_CHARGE,
     O_CURRENT,
     O_DISTANCE,
     O_ENERGY,
     O_ETA,
     O_FORCE,
+    O_HEAT_TO_PACK,
+    O_HVAC_ELEC,
+    O_HVAC_HEAT,
     O_LIMIT,
     O_MODE,
     O_OCV,
@@ -58,6 +63,7 @@ from .layout import (
     S_BELOW_TIME,
     S_BELOW_TIME_PREV,
     S_BTMS_ENERGY_J,
+    S_CABIN_LAST,
     S_CHARGE_AH,
     S_CURRENT_MAX,
     S_CURRENT_MIN,
@@ -68,6 +74,7 @@ from .layout import (
     S_ETA_NEG_COUNT,
     S_ETA_NEG_ROW,
     S_FLOOR_ROW,
+    S_HVAC_ENERGY_J,
     S_INFEASIBLE_ROW,
     S_REGEN_LIMITED_S,
     S_ROWS,
@@ -228,7 +235,7 @@ def lanes_step(
          r_factor, rho, limit) = row(
             w, LANES, k, mode, temperature, soc, u_curve, w[K_I0 * LANES + k], speed, accel,
             sin_g, cos_g, wind, demand, ambient, pressure, btms, measured, use_measured,
-            not lean, resistive, not lean,
+            not lean, resistive, not lean, 0.0,
         )  # fmt: skip
 
         infeasible = active & (feasible ^ True)
@@ -453,7 +460,10 @@ def lanes_block(
         w[L_ENERGY + k] = 0.0
         w[L_MODE + k] = MODE_OFF
         w[L_SOC_PREV + k] = math.nan
-        w[L_ACTIVE + k] = 1.0 if lane_runs[k] >= 0 and n > 0 else 0.0
+        # a run with the cabin on (issue 12) is run by loop.run (the fallback): the lanes carry
+        # no cabin state, so a block without one does no cabin work
+        cabin = w[K_CABIN * LANES + k] != 0.0
+        w[L_ACTIVE + k] = 1.0 if lane_runs[k] >= 0 and n > 0 and not cabin else 0.0
         w[L_STATUS + k] = STATUS_COMPLETE
         w[L_ROWS + k] = 0.0
         w[L_INFEASIBLE_ROW + k] = -1.0
@@ -471,7 +481,7 @@ def lanes_block(
         w[L_VOLTAGE_MIN + k] = math.inf
         w[L_CURRENT_SQ_SUM + k] = 0.0
         w[L_BTMS_ENERGY + k] = 0.0
-        w[L_FALLBACK + k] = 1.0 if lane_runs[k] >= 0 and n == 0 else 0.0
+        w[L_FALLBACK + k] = 1.0 if lane_runs[k] >= 0 and (n == 0 or cabin) else 0.0
         w[L_WROTE + k] = 0.0
         w[L_TRACE_MISS + k] = 0.0
         w[L_REGEN_LIMITED + k] = 0.0
@@ -548,6 +558,10 @@ def lanes_block(
                     rows_out[O_R_FACTOR, j] = w[L_R_FACTOR + k]
                     rows_out[O_AIR_DENSITY, j] = w[L_RHO + k]
                     rows_out[O_LIMIT, j] = w[L_LIMIT + k]
+                    rows_out[O_CABIN, j] = math.nan
+                    rows_out[O_HVAC_ELEC, j] = 0.0
+                    rows_out[O_HEAT_TO_PACK, j] = 0.0
+                    rows_out[O_HVAC_HEAT, j] = 0.0
         if n_active == 0:
             break
         distance_km = distance_step(distance_km, speed_all_d[j], dt)
@@ -603,6 +617,8 @@ def lanes_block(
         srow[S_REGEN_LIMITED_S] = w[L_REGEN_LIMITED + k]
         srow[S_CUTOFF_ROW] = w[L_CUTOFF_ROW + k]
         srow[S_SOC_MAX] = w[L_SOC_MAX + k]
+        srow[S_HVAC_ENERGY_J] = 0.0
+        srow[S_CABIN_LAST] = math.nan
 
 
 def lanes_kernel(

@@ -205,6 +205,26 @@ P_DISCHARGE_COLD_FRACTION = _S.slot(
 P_DISCHARGE_FLOOR_FRACTION = _S.slot(
     "P_DISCHARGE_FLOOR_FRACTION", "battery.discharge_limit_floor_fraction"
 )
+#: the cabin and its climate control (issue 12), off unless hvac.enabled = 1
+P_HVAC_ENABLED = _S.slot("P_HVAC_ENABLED", "hvac.enabled", fast=False)
+P_CAB_SETPOINT = _S.slot("P_CAB_SETPOINT", "hvac.setpoint_C")
+P_CAB_C = _S.slot("P_CAB_C", "hvac.cabin_heat_capacity_J_K", fast=False)
+P_CAB_UA = _S.slot("P_CAB_UA", "hvac.cabin_conductance_W_K", fast=False)
+#: the cabin's temperature at the start [C] (NaN: the ambient of the first row, a soaked car)
+P_CAB_INITIAL = _S.slot(
+    "P_CAB_INITIAL", "hvac.cabin_initial_C",
+    derive=lambda p: math.nan if p.hvac.cabin_initial_C is None else p.hvac.cabin_initial_C,
+)  # fmt: skip
+P_CAB_SOLAR = _S.slot("P_CAB_SOLAR", "hvac.solar_gain_W", fast=False)
+P_CAB_INTERNAL = _S.slot("P_CAB_INTERNAL", "hvac.internal_gain_W", fast=False)
+P_CAB_TAU = _S.slot("P_CAB_TAU", "hvac.control_time_constant_s", fast=False)
+P_HEATER_MAX = _S.slot("P_HEATER_MAX", "hvac.heater_max_W")
+P_AC_MAX = _S.slot("P_AC_MAX", "hvac.ac_max_W")
+P_HEATER_COP = _S.slot("P_HEATER_COP", "hvac.heater_cop_at_0C")
+P_HEATER_COP_SLOPE = _S.slot("P_HEATER_COP_SLOPE", "hvac.heater_cop_per_K")
+P_AC_COP = _S.slot("P_AC_COP", "hvac.ac_cop_at_25C")
+P_AC_COP_SLOPE = _S.slot("P_AC_COP_SLOPE", "hvac.ac_cop_per_K")
+P_TO_PACK = _S.slot("P_TO_PACK", "hvac.heater_to_pack_fraction", fast=False)
 N_SCALARS = _S.size
 
 #: The vehicle and powertrain vector (the force is computed inside the loop).
@@ -278,8 +298,11 @@ FAST_KEYS: dict[str, tuple[str, int | None]] = {
     K_CHARGE_COLD, K_DISCHARGE_COLD, K_LOSS_C0, K_LOSS_C1, K_LOSS_C2, K_ACCESSORY_W,
     K_AIR_FROM_AMBIENT, K_HALF_CDA, K_PRESSURE, K_AIR_DENSITY, K_INV_AIR_DENSITY,
     K_DISCHARGE_FLOOR,
-) = range(57)  # fmt: skip
-N_CONSTANTS = 57
+    K_CABIN, K_CAB_SETPOINT, K_CAB_UA, K_CAB_GAINS, K_CAB_C_OVER_TAU, K_INV_C_CAB,
+    K_HEATER_MAX, K_AC_MAX, K_CAB_SHARE, K_INV_CAB_SHARE, K_TO_PACK, K_HEATER_COP,
+    K_HEATER_COP_SLOPE, K_AC_COP, K_AC_COP_SLOPE, K_CAB_INITIAL,
+) = range(73)  # fmt: skip
+N_CONSTANTS = 73
 
 
 # --------------------------------------------------------------------------------------------
@@ -289,8 +312,9 @@ N_CONSTANTS = 57
 (
     O_CURRENT, O_VOLTAGE, O_OCV, O_TEMPERATURE, O_SOC, O_CHARGE, O_ENERGY, O_DISTANCE,
     O_BTMS_HEAT, O_BTMS_ELEC, O_MODE, O_ETA, O_FORCE, O_R_FACTOR, O_AIR_DENSITY, O_LIMIT,
-) = range(16)  # fmt: skip
-N_OUTPUTS = 16
+    O_CABIN, O_HVAC_ELEC, O_HEAT_TO_PACK, O_HVAC_HEAT,
+) = range(20)  # fmt: skip
+N_OUTPUTS = 20
 
 #: Entries of the per-run summary vector accumulated inside the loop (O(1) memory per run).
 (
@@ -300,16 +324,18 @@ N_OUTPUTS = 16
     S_ETA_NEG_COUNT, S_ETA_NEG_ROW, S_BELOW_ROW, S_BELOW_SOC_PREV, S_BELOW_SOC,
     S_BELOW_DIST_PREV, S_BELOW_DIST, S_BELOW_TIME_PREV, S_BELOW_TIME, S_VOLTAGE_MIN,
     S_VOLTAGE_MAX, S_TRACE_MISS_S, S_REGEN_LIMITED_S, S_CUTOFF_ROW, S_SOC_MAX,
-) = range(34)  # fmt: skip
-N_SUMMARY = 34
+    S_HVAC_ENERGY_J, S_CABIN_LAST,
+) = range(36)  # fmt: skip
+N_SUMMARY = 36
 
 #: Entries of the online state vector (:func:`evtherm.engine.online.online_step`).
 (
     X_TEMPERATURE, X_SOC, X_CHARGE_AH, X_ENERGY_WH, X_DISTANCE_KM, X_MODE, X_CURRENT,
     X_VOLTAGE, X_OCV, X_TAU, X_ETA, X_SPEED, X_STARTED, X_STATUS, X_INFEASIBLE_COUNT,
     X_ETA_NEG_COUNT, X_STEPS, X_BTMS_ELEC, X_TIME_S, X_R_FACTOR, X_LIMIT,
-) = range(21)  # fmt: skip
-N_STATE = 21
+    X_CABIN, X_CAB_TAU, X_CAB_ETA, X_HVAC_ELEC,
+) = range(25)  # fmt: skip
+N_STATE = 25
 
 #: Layout of the online configuration vector: run constants, then flags.
 C_CONSTANTS = 0

@@ -15,6 +15,8 @@ import numpy as np
 
 from .layout import (
     INTEGRATOR_EXACT,
+    K_CAB_INITIAL,
+    K_CABIN,
     K_COOL_ON,
     K_CUTOFF_V,
     K_HEAT_ON,
@@ -32,12 +34,16 @@ from .layout import (
     O_AIR_DENSITY,
     O_BTMS_ELEC,
     O_BTMS_HEAT,
+    O_CABIN,
     O_CHARGE,
     O_CURRENT,
     O_DISTANCE,
     O_ENERGY,
     O_ETA,
     O_FORCE,
+    O_HEAT_TO_PACK,
+    O_HVAC_ELEC,
+    O_HVAC_HEAT,
     O_LIMIT,
     O_MODE,
     O_OCV,
@@ -54,6 +60,7 @@ from .layout import (
     S_BELOW_TIME,
     S_BELOW_TIME_PREV,
     S_BTMS_ENERGY_J,
+    S_CABIN_LAST,
     S_CHARGE_AH,
     S_CURRENT_MAX,
     S_CURRENT_MIN,
@@ -64,6 +71,7 @@ from .layout import (
     S_ETA_NEG_COUNT,
     S_ETA_NEG_ROW,
     S_FLOOR_ROW,
+    S_HVAC_ENERGY_J,
     S_INFEASIBLE_ROW,
     S_REGEN_LIMITED_S,
     S_ROWS,
@@ -87,7 +95,17 @@ from .layout import (
     STATUS_VOLTAGE_CUTOFF,
     V_AUX_CURRENT_A,
 )
-from .step import advance, below_cutoff, distance_step, interp_offset, phi, row, run_constants
+from .step import (
+    advance,
+    below_cutoff,
+    cabin_step,
+    cabin_terms,
+    distance_step,
+    interp_offset,
+    phi,
+    row,
+    run_constants,
+)
 
 #: ``range`` in plain Python; :mod:`.compile` gives the compiled kernels ``numba.prange``.
 prange = range
@@ -95,15 +113,17 @@ prange = range
 
 def run(
     time_s, speed_mps, accel_mps2, sin_grade, cos_grade, wind_mps, grade_stride, extra_W,
-    extra_stride, aux_current_A, aux_stride, ambient_C, ambient_stride, pressure_Pa,
-    pressure_stride, measured_current_A, use_measured, btms_enable, btms_stride, ocv_table_V,
-    scalars, vehicle, t0_C, soc0_pct, integrator, on_infeasible, stop_at_floor, out,
+    extra_stride, heat_W, heat_stride, aux_current_A, aux_stride, ambient_C, ambient_stride,
+    pressure_Pa, pressure_stride, measured_current_A, use_measured, btms_enable, btms_stride,
+    ocv_table_V, scalars, vehicle, t0_C, soc0_pct, integrator, on_infeasible, stop_at_floor, out,
     write_rows, summary, c,
 ):  # fmt: skip
     """The one time loop. Inputs indexed ``x[j * stride]`` (stride 0: a constant channel).
 
     The traction demand is computed from the speed, acceleration, grade (its sine and cosine)
-    and wind and the ``vehicle`` vector; ``extra_W`` is electrical power added to it;
+    and wind and the ``vehicle`` vector; ``extra_W`` is electrical power added to it, ``heat_W``
+    heat into the pack from outside its own balance (a drive's ``heat_W`` channel); with the
+    cabin on (``hvac.enabled``) the climate control's power and heat are added to both;
     ``pressure_Pa`` is the air pressure of the drive's elevation (NaN: the run's
     ``vehicle.elevation_m``). Rows are written to ``out[:, j]`` when ``write_rows``; the
     summary vector is always filled; ``c`` (``N_CONSTANTS`` long) receives the run constants.
@@ -127,6 +147,18 @@ def run(
     general = not (c[K_HEAT_ON] == -math.inf and c[K_COOL_ON] == math.inf and c[K_ROAD] == 0.0)
     exact = integrator == INTEGRATOR_EXACT
     stop_infeasible = on_infeasible == ON_INFEASIBLE_STOP
+    # the cabin (issue 12): its state, soaked at the first ambient unless set
+    cabin = c[K_CABIN] != 0.0
+    cabin_C = c[K_CAB_INITIAL]
+    if cabin and not cabin_C == cabin_C:
+        cabin_C = ambient_C[0]
+    hvac_elec = 0.0
+    to_pack = 0.0
+    hvac_heat = 0.0
+    cab_tau = 0.0
+    cab_eta = 0.0
+    hvac_energy_J = 0.0
+    prev_hvac_elec = 0.0
 
     temperature = t0_C
     soc = soc0_pct
@@ -175,20 +207,29 @@ def run(
         measured = measured_current_A[j] if use_measured else 0.0
         ambient = ambient_C[j * ambient_stride]
         pressure = pressure_Pa[j * pressure_stride]
+        extra = extra_W[j * extra_stride]
+        heat = heat_W[j * heat_stride]
+        if cabin:
+            hvac_elec, to_pack, heater, cooler, cab_tau, cab_eta = cabin_terms(
+                c, 1, 0, cabin_C, ambient
+            )
+            hvac_heat = heater - cooler
+            extra = extra + hvac_elec
+            heat = heat + to_pack
         if general:
             (mode, btms_heat, btms_elec, force, current, feasible, cv_phase, voltage, tau, eta,
              u_oc, r_factor, rho, limit) = row(
                 c, 1, 0, mode, temperature, soc, u_curve, aux_current_A[j * aux_stride], speed,
-                accel_mps2[j], sin_grade[g], cos_grade[g], wind_mps[g], extra_W[j * extra_stride],
-                ambient, pressure, btms_enable[j * btms_stride], measured, use_measured, True,
-                True, responsive,
+                accel_mps2[j], sin_grade[g], cos_grade[g], wind_mps[g], extra, ambient, pressure,
+                btms_enable[j * btms_stride], measured, use_measured, True, True, responsive,
+                heat,
             )  # fmt: skip
         else:
             (mode, btms_heat, btms_elec, force, current, feasible, cv_phase, voltage, tau, eta,
              u_oc, r_factor, rho, limit) = row(
                 c, 1, 0, mode, temperature, soc, u_curve, aux_current_A[j * aux_stride], speed,
-                accel_mps2[j], sin_grade[g], cos_grade[g], wind_mps[g], extra_W[j * extra_stride],
-                ambient, pressure, 1.0, measured, use_measured, False, True, responsive,
+                accel_mps2[j], sin_grade[g], cos_grade[g], wind_mps[g], extra, ambient, pressure,
+                1.0, measured, use_measured, False, True, responsive, heat,
             )  # fmt: skip
         if not feasible:
             if infeasible_row < 0:
@@ -216,6 +257,10 @@ def run(
             out[O_R_FACTOR][j] = r_factor
             out[O_AIR_DENSITY][j] = rho
             out[O_LIMIT][j] = limit
+            out[O_CABIN][j] = cabin_C if cabin else math.nan
+            out[O_HVAC_ELEC][j] = hvac_elec
+            out[O_HEAT_TO_PACK][j] = heat
+            out[O_HVAC_HEAT][j] = hvac_heat
         # the summary of the rows written so far
         if j == 0:
             summary[S_TIME_FIRST] = t_j
@@ -224,6 +269,7 @@ def run(
         else:
             step_s = t_j - prev_time
             btms_energy_J += prev_btms_elec * step_s
+            hvac_energy_J += prev_hvac_elec * step_s
             trace_miss_s += step_s if prev_limit == LIMIT_TRACE_MISS else 0.0
             regen_limited_s += step_s if prev_limit == LIMIT_REGEN else 0.0
         temp_max = max(temp_max, temperature)
@@ -247,6 +293,7 @@ def run(
             below_time = t_j
         soc_max = max(soc_max, soc)
         prev_btms_elec = btms_elec
+        prev_hvac_elec = hvac_elec
         prev_limit = limit
         prev_soc = soc
         prev_dist = distance_km
@@ -281,6 +328,8 @@ def run(
             phi(-eta * dt) if exact else 1.0, soc_per_As,
         )  # fmt: skip
         distance_km = distance_step(distance_km, speed, dt)
+        if cabin:
+            cabin_C = cabin_step(cabin_C, cab_tau, cab_eta, dt, exact)
 
     summary[S_ROWS] = rows
     summary[S_STATUS] = status
@@ -313,6 +362,8 @@ def run(
     summary[S_REGEN_LIMITED_S] = regen_limited_s
     summary[S_CUTOFF_ROW] = cutoff_row
     summary[S_SOC_MAX] = soc_max
+    summary[S_HVAC_ENERGY_J] = hvac_energy_J
+    summary[S_CABIN_LAST] = cabin_C if cabin else math.nan
     if rows == 0:
         summary[S_TIME_FIRST] = math.nan
         summary[S_SOC_FIRST] = math.nan
@@ -343,11 +394,11 @@ def batch_run(
     rows_out = out[r] if write_rows else out[0]
     run(
         time_all[a:b], speed_all[a:b], accel_all[a:b], sin_grade_all[a:b],
-        cos_grade_all[a:b], wind_all[a:b], 1, power_all[a:b], 1, aux, 0, ambient,
-        ambient_stride, pressure_all[a:b], 1, measured_all[a:b], use_measured, btms_all[a:b], 1,
-        ocv_all[ocv_bounds[p, 0] : ocv_bounds[p, 1]], scalars_all[p], vehicle, run_t0[r],
-        run_soc0[r], integrator, on_infeasible, stop_at_floor, rows_out, write_rows, summary[r],
-        np.empty(N_CONSTANTS),
+        cos_grade_all[a:b], wind_all[a:b], 1, power_all[a:b], 1, np.zeros(1), 0, aux, 0,
+        ambient, ambient_stride, pressure_all[a:b], 1, measured_all[a:b], use_measured,
+        btms_all[a:b], 1, ocv_all[ocv_bounds[p, 0] : ocv_bounds[p, 1]], scalars_all[p],
+        vehicle, run_t0[r], run_soc0[r], integrator, on_infeasible, stop_at_floor, rows_out,
+        write_rows, summary[r], np.empty(N_CONSTANTS),
     )  # fmt: skip
 
 

@@ -13,6 +13,8 @@ from .layout import (
     C_INTEGRATOR,
     C_USE_MEASURED,
     INTEGRATOR_EXACT,
+    K_CAB_INITIAL,
+    K_CABIN,
     K_CUTOFF_V,
     K_I0,
     K_RESPONSIVE,
@@ -21,12 +23,16 @@ from .layout import (
     LIMIT_REGEN,
     LIMIT_TRACE_MISS,
     X_BTMS_ELEC,
+    X_CAB_ETA,
+    X_CAB_TAU,
+    X_CABIN,
     X_CHARGE_AH,
     X_CURRENT,
     X_DISTANCE_KM,
     X_ENERGY_WH,
     X_ETA,
     X_ETA_NEG_COUNT,
+    X_HVAC_ELEC,
     X_INFEASIBLE_COUNT,
     X_LIMIT,
     X_MODE,
@@ -42,7 +48,16 @@ from .layout import (
     X_TIME_S,
     X_VOLTAGE,
 )
-from .step import advance, below_cutoff, distance_step, interp_offset, phi, row
+from .step import (
+    advance,
+    below_cutoff,
+    cabin_step,
+    cabin_terms,
+    distance_step,
+    interp_offset,
+    phi,
+    row,
+)
 
 FLAG_SOC_FLOOR = 1
 FLAG_INFEASIBLE = 2
@@ -97,6 +112,12 @@ def online_step(state, config, ocv_table_V, value, ambient_C, dt_s, grade, wind_
     use_measured = config[C_USE_MEASURED] > 0.0
     exact = int(config[C_INTEGRATOR]) == INTEGRATOR_EXACT
     speed = 0.0 if use_measured else value
+    cabin = config[C_CONSTANTS + K_CABIN] != 0.0
+    if cabin and state[X_STARTED] > 0.0:
+        state[X_CABIN] = cabin_step(state[X_CABIN], state[X_CAB_TAU], state[X_CAB_ETA], dt_s, exact)
+    elif cabin:
+        cabin0 = config[C_CONSTANTS + K_CAB_INITIAL]
+        state[X_CABIN] = cabin0 if cabin0 == cabin0 else ambient_C
     if state[X_STARTED] > 0.0:
         dt = dt_s
         eta = state[X_ETA]
@@ -119,12 +140,23 @@ def online_step(state, config, ocv_table_V, value, ambient_C, dt_s, grade, wind_
     soc = state[X_SOC]
     alpha = math.atan(grade)
     u_curve = interp_offset(ocv_table_V, 0, ocv_table_V.shape[0], soc)
+    extra = power_W
+    heat = 0.0
+    if cabin:
+        hvac_elec, to_pack, _heater, _cooler, cab_tau, cab_eta = cabin_terms(
+            config, 1, C_CONSTANTS, state[X_CABIN], ambient_C
+        )
+        extra = extra + hvac_elec
+        heat = to_pack
+        state[X_CAB_TAU] = cab_tau
+        state[X_CAB_ETA] = cab_eta
+        state[X_HVAC_ELEC] = hvac_elec
     (mode, btms_heat, btms_elec, force, current, feasible, cv_phase, voltage, tau, eta, u_oc,
      r_factor, _rho, limit) = row(
         config, 1, C_CONSTANTS, int(state[X_MODE]), temperature, soc, u_curve,
         config[C_CONSTANTS + K_I0], speed, accel, math.sin(alpha), math.cos(alpha), wind_mps,
-        power_W, ambient_C, math.nan, btms_enable, value, use_measured, True, True,
-        config[C_CONSTANTS + K_RESPONSIVE] != 0.0,
+        extra, ambient_C, math.nan, btms_enable, value, use_measured, True, True,
+        config[C_CONSTANTS + K_RESPONSIVE] != 0.0, heat,
     )  # fmt: skip
     flags = 0
     if limit == LIMIT_REGEN:

@@ -51,9 +51,19 @@ from ..constants import (
     SECONDS_PER_HOUR,
 )
 from .layout import (
+    K_AC_COP,
+    K_AC_COP_SLOPE,
+    K_AC_MAX,
     K_ACCESSORY_W,
     K_AIR_DENSITY,
     K_AIR_FROM_AMBIENT,
+    K_CAB_C_OVER_TAU,
+    K_CAB_GAINS,
+    K_CAB_INITIAL,
+    K_CAB_SETPOINT,
+    K_CAB_SHARE,
+    K_CAB_UA,
+    K_CABIN,
     K_CHARGE_COLD,
     K_CHARGE_TAPER,
     K_CHARGE_W,
@@ -75,11 +85,16 @@ from .layout import (
     K_HEAT_OFF,
     K_HEAT_ON,
     K_HEAT_W,
+    K_HEATER_COP,
+    K_HEATER_COP_SLOPE,
+    K_HEATER_MAX,
     K_I0,
     K_I_CUTOFF,
     K_INERTIA,
     K_INV_AIR_DENSITY,
+    K_INV_C_CAB,
     K_INV_C_THERM,
+    K_INV_CAB_SHARE,
     K_INV_EFF_DRIVE,
     K_INV_EFF_REGEN,
     K_INV_T_REF,
@@ -103,6 +118,7 @@ from .layout import (
     K_SOC_PER_AS,
     K_SOC_TARGET,
     K_T_REF,
+    K_TO_PACK,
     K_UA,
     K_UA_COOL,
     K_UA_COOL_SINK,
@@ -114,8 +130,18 @@ from .layout import (
     MODE_COOL,
     MODE_HEAT,
     MODE_OFF,
+    P_AC_COP,
+    P_AC_COP_SLOPE,
+    P_AC_MAX,
     P_ACTIVATION_ENERGY,
     P_C_THERM,
+    P_CAB_C,
+    P_CAB_INITIAL,
+    P_CAB_INTERNAL,
+    P_CAB_SETPOINT,
+    P_CAB_SOLAR,
+    P_CAB_TAU,
+    P_CAB_UA,
     P_CAPACITY_AH,
     P_CHARGE_COLD_FRACTION,
     P_CHARGE_LIMIT_W,
@@ -134,6 +160,10 @@ from .layout import (
     P_HEAT_OFF,
     P_HEAT_ON,
     P_HEAT_W,
+    P_HEATER_COP,
+    P_HEATER_COP_SLOPE,
+    P_HEATER_MAX,
+    P_HVAC_ENABLED,
     P_I_CUTOFF,
     P_LIMIT_COLD,
     P_LIMIT_WARM,
@@ -145,6 +175,7 @@ from .layout import (
     P_SOC_TARGET,
     P_T_COOLANT,
     P_T_REF,
+    P_TO_PACK,
     P_UA,
     P_UA_COOL,
     P_V_MAX,
@@ -183,7 +214,12 @@ STEP_FUNCTIONS = (
     "exp_small", "resistance_factor", "ocv_at_temperature", "pressure_at_elevation",
     "air_density", "drive_power", "derating", "charge_limit", "discharge_limit",
     "current_at_power", "limit_current", "below_cutoff",
+    # the cabin and its climate control (issue 12)
+    "hvac_cop", "cabin_terms", "cabin_step",
 )  # fmt: skip
+#: Ambient range over which the COP lines are evaluated [C] (params.HVAC_COP_AMBIENT_RANGE_C).
+COP_AMBIENT_LOW_C = -40.0
+COP_AMBIENT_HIGH_C = 60.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -580,6 +616,58 @@ def below_cutoff(voltage, current, cutoff_V):
 
 
 # --------------------------------------------------------------------------------------------
+# The cabin and its climate control (issue 12; model notes, "Beyond the paper")
+# --------------------------------------------------------------------------------------------
+def hvac_cop(ambient_C, cop_ref, cop_per_K, reference_C):
+    """``cop_ref + cop_per_K (T - T_ref)`` at the ambient clamped to -40..60 C (positive there by
+    the parameter check). Twin: :func:`evtherm.cabin.cop`."""
+    t = min(max(ambient_C, COP_AMBIENT_LOW_C), COP_AMBIENT_HIGH_C)
+    return cop_ref + cop_per_K * (t - reference_C)
+
+
+def cabin_terms(c, stride, lane, cabin_C, ambient_C):
+    """The climate control of a row, from the cabin temperature at ``t_j``, held over the step.
+
+    The controller asks for ``Q = UA (T_cab - T_amb) - gains + C/tau (T_set - T_cab)`` of heat
+    into the cabin; the heater delivers ``Q_h = min(max(Q, 0)/(1 - f), Q_h,max)`` of which the
+    cabin gets ``(1 - f) Q_h`` and the pack ``f Q_h``; the A/C removes
+    ``Q_c = min(max(-Q, 0), Q_c,max)``. Electrical power ``Q_h/COP_h(T_amb) + Q_c/COP_c(T_amb)``.
+
+    Returns ``(hvac_elec_W, heat_to_pack_W, heater_W, cooler_W, tau_cab [K/s], eta_cab [1/s])``
+    of ``dT_cab/dt = tau_cab - eta_cab T_cab``. Twin: :func:`evtherm.cabin.controller`.
+    """
+    ua = c[K_CAB_UA * stride + lane]
+    gains = c[K_CAB_GAINS * stride + lane]
+    want = (
+        ua * (cabin_C - ambient_C)
+        - gains
+        + c[K_CAB_C_OVER_TAU * stride + lane] * (c[K_CAB_SETPOINT * stride + lane] - cabin_C)
+    )
+    heater = min(
+        max(want, 0.0) * c[K_INV_CAB_SHARE * stride + lane], c[K_HEATER_MAX * stride + lane]
+    )
+    cooler = min(max(-want, 0.0), c[K_AC_MAX * stride + lane])
+    cop_h = hvac_cop(ambient_C, c[K_HEATER_COP * stride + lane],
+                     c[K_HEATER_COP_SLOPE * stride + lane], 0.0)  # fmt: skip
+    cop_c = hvac_cop(ambient_C, c[K_AC_COP * stride + lane], c[K_AC_COP_SLOPE * stride + lane],
+                     25.0)  # fmt: skip
+    elec = heater / cop_h + cooler / cop_c
+    to_pack = c[K_TO_PACK * stride + lane] * heater
+    into_cabin = c[K_CAB_SHARE * stride + lane] * heater - cooler
+    inv_c = c[K_INV_C_CAB * stride + lane]
+    tau = (ua * ambient_C + gains + into_cabin) * inv_c
+    eta = ua * inv_c
+    return elec, to_pack, heater, cooler, tau, eta
+
+
+def cabin_step(cabin_C, tau, eta, dt, exact):
+    """The cabin temperature after ``dt`` of ``dT/dt = tau - eta T`` with its coefficients held:
+    the exact step (:func:`temperature_step` with :func:`phi`, as the pack's Eq. 16), or
+    explicit Euler when the run's integrator is (``exact`` False)."""
+    return temperature_step(cabin_C, tau, eta, dt, phi(-eta * dt) if exact else 1.0)
+
+
+# --------------------------------------------------------------------------------------------
 # One row and the step to the next
 # --------------------------------------------------------------------------------------------
 def run_constants(scalars, vehicle, c, stride, lane):
@@ -669,12 +757,31 @@ def run_constants(scalars, vehicle, c, stride, lane):
     c[K_PRESSURE * stride + lane] = pressure_at_elevation(vehicle[V_ELEVATION_M])
     c[K_AIR_DENSITY * stride + lane] = vehicle[V_AIR_DENSITY]
     c[K_INV_AIR_DENSITY * stride + lane] = 1.0 / vehicle[V_AIR_DENSITY]
+    # the cabin and its climate control (issue 12)
+    cabin = scalars[P_HVAC_ENABLED] != 0.0
+    c[K_CABIN * stride + lane] = 1.0 if cabin else 0.0
+    c[K_CAB_SETPOINT * stride + lane] = scalars[P_CAB_SETPOINT]
+    c[K_CAB_UA * stride + lane] = scalars[P_CAB_UA]
+    c[K_CAB_GAINS * stride + lane] = scalars[P_CAB_SOLAR] + scalars[P_CAB_INTERNAL]
+    c[K_CAB_C_OVER_TAU * stride + lane] = scalars[P_CAB_C] / scalars[P_CAB_TAU]
+    c[K_INV_C_CAB * stride + lane] = 1.0 / scalars[P_CAB_C]
+    c[K_HEATER_MAX * stride + lane] = scalars[P_HEATER_MAX]
+    c[K_AC_MAX * stride + lane] = scalars[P_AC_MAX]
+    share = 1.0 - scalars[P_TO_PACK]
+    c[K_CAB_SHARE * stride + lane] = share
+    c[K_INV_CAB_SHARE * stride + lane] = 1.0 / share if share > 0.0 else 0.0
+    c[K_TO_PACK * stride + lane] = scalars[P_TO_PACK]
+    c[K_HEATER_COP * stride + lane] = scalars[P_HEATER_COP]
+    c[K_HEATER_COP_SLOPE * stride + lane] = scalars[P_HEATER_COP_SLOPE]
+    c[K_AC_COP * stride + lane] = scalars[P_AC_COP]
+    c[K_AC_COP_SLOPE * stride + lane] = scalars[P_AC_COP_SLOPE]
+    c[K_CAB_INITIAL * stride + lane] = scalars[P_CAB_INITIAL]
 
 
 def row(
     c, stride, lane, mode, temperature, soc, u_oc, i0, speed, accel, sin_grade, cos_grade, wind,
     extra_W, ambient, pressure, btms_enable, measured, use_measured, general, resistive,
-    responsive,
+    responsive, heat_W,
 ):  # fmt: skip
     """The physics of row ``j`` of one run, from the state at ``t_j`` and the row's inputs.
 
@@ -683,7 +790,8 @@ def row(
     curve at it (at the reference temperature), ``i0`` the auxiliary current, ``extra_W``
     electrical power on top of traction (HVAC...), ``pressure`` the air pressure of the
     drive's elevation (NaN: the run's ``vehicle.elevation_m``), ``measured`` the measured
-    current (used when ``use_measured``).
+    current (used when ``use_measured``), ``heat_W`` heat into the pack from outside its own
+    balance (the heater loop's share, :func:`cabin_terms`, or a drive's ``heat_W`` channel).
 
     ``general``, ``resistive`` and ``responsive`` say what may happen (constants of the
     caller): without ``general`` the BTMS cannot switch on and the force has the physical
@@ -790,7 +898,7 @@ def row(
         cv_phase = False
     voltage = terminal_voltage(u_oc, r_batt, current)
     tau, eta = heat_coefficients(
-        current, ua_total, ua_temp_sum, btms_heat, r_heat, c[K_ENTROPIC * stride + lane],
+        current, ua_total, ua_temp_sum, btms_heat + heat_W, r_heat, c[K_ENTROPIC * stride + lane],
         c[K_ENTROPIC_OFFSET * stride + lane], c[K_Q0 * stride + lane],
         c[K_INV_C_THERM * stride + lane],
     )  # fmt: skip
