@@ -15,7 +15,13 @@ heat terms computed from it; inputs are held over ``[t_j, t_{j+1})``):
   loop) and interpolated linearly, flat beyond 0 and 100 %;
 - heat: Eq. 1-6 with the BTMS terms; the exact step Eq. 16 evaluated in 50-digit decimal
   arithmetic (no series, no threshold); explicit Euler Eq. 17;
-- charge, energy, distance, SOC: Eq. 18-21 (SOC sign corrected).
+- charge, energy, distance, SOC: Eq. 18-21 (SOC sign corrected);
+- the cabin (issue 12, ``hvac.enabled = 1``): ``C_cab dT_cab/dt = UA_cab (T_amb - T_cab) +
+  Q_solar + Q_int + Q_cabin``, the controller's heat ``UA_cab (T_cab - T_amb) - Q_solar - Q_int +
+  C_cab/tau (T_set - T_cab)`` from the heater (a share ``f`` to the pack, ``1 - f`` to the
+  cabin, within its maximum) or the A/C (within its maximum), electrical power heat over the
+  COP line of the ambient clamped to -40..60 C, drawn from the pack; the cabin's exact step in
+  50 digits like the pack's; a drive's ``heat_W`` into the pack.
 
 The parameters are a flat dict with the keys of the parameter files (``thermal.conductance_W_K``
 ...); the voltage curve is given as ``("scaled-soc", coefficients, epsilon)`` or a constant.
@@ -144,6 +150,24 @@ COLUMNS = (
     "heat_ohmic_W", "heat_entropic_W", "heat_to_ambient_W", "heat_btms_W", "btms_power_W",
     "btms_mode", "eta_per_s",
 )  # fmt: skip
+#: with the cabin on, or a heat channel given (issue 12)
+CABIN_COLUMNS = ("cabin_C", "hvac_power_W", "hvac_heat_W", "heat_to_pack_W")
+
+
+def cabin_control(p, cabin, ambient):
+    """``(electrical W, heat to the pack W, heater W, A/C W)`` from the cabin at ``t_j``."""
+    ua, C = p["hvac.cabin_conductance_W_K"], p["hvac.cabin_heat_capacity_J_K"]
+    gains = p.get("hvac.solar_gain_W", 0.0) + p.get("hvac.internal_gain_W", 0.0)
+    f = p.get("hvac.heater_to_pack_fraction", 0.0)
+    need = ua * (cabin - ambient) - gains + C / p["hvac.control_time_constant_s"] * (
+        p["hvac.setpoint_C"] - cabin
+    )
+    heater = min(need / (1.0 - f), p["hvac.heater_max_W"]) if need > 0 else 0.0
+    cooler = min(-need, p["hvac.ac_max_W"]) if need < 0 else 0.0
+    t = min(max(ambient, -40.0), 60.0)
+    cop_h = p.get("hvac.heater_cop_at_0C", 1.0) + p.get("hvac.heater_cop_per_K", 0.0) * t
+    cop_c = p.get("hvac.ac_cop_at_25C", 2.5) + p.get("hvac.ac_cop_per_K", 0.0) * (t - 25.0)
+    return heater / cop_h + cooler / cop_c, f * heater, heater, cooler
 
 
 def run(
@@ -164,6 +188,7 @@ def run(
     stop_at_floor=True,
     on_infeasible="stop",
     charge_voltage_max_V=math.inf,
+    pack_heat_W=None,
 ):
     """One run, one sample at a time. Returns ``(columns, status)``; columns are lists."""
     n = len(time_s)
@@ -187,7 +212,11 @@ def run(
     can_heat = heat_set is not None and heat_W > 0
     can_cool = cool_set is not None and (cool_W > 0 or ua_cool > 0)
 
-    out = {k: [] for k in COLUMNS}
+    cabin_on = p.get("hvac.enabled", 0.0) == 1.0
+    outside_heat = channel(pack_heat_W, 0.0)
+    cabin = p.get("hvac.cabin_initial_C")
+    cabin = ambient[0] if cabin is None else cabin
+    out = {k: [] for k in COLUMNS + CABIN_COLUMNS}
     temp, soc0 = float(t0_C), float(soc0_pct)
     charge_Ah = energy_Wh = distance_km = 0.0
     mode = OFF
@@ -212,6 +241,11 @@ def run(
             heat_W / p["btms.cop_heating"] if mode == HEAT
             else cool_W / p["btms.cop_cooling"] if mode == COOL else 0.0
         )  # fmt: skip
+        if cabin_on:
+            p_hvac, to_pack, heater, cooler = cabin_control(p, cabin, ambient[j])
+        else:
+            p_hvac = to_pack = heater = cooler = 0.0
+        q_in = outside_heat[j] + to_pack
         u_oc = ocv(soc)
         force = force_N(p, speed[j], accel, grade[j], wind[j])
         if current_A is not None:
@@ -219,7 +253,7 @@ def run(
         else:
             drive = force > 0
             eps = p["powertrain.efficiency_drive" if drive else "powertrain.efficiency_regen"]
-            demand = speed[j] * force / eps + aux_power[j] + p_btms
+            demand = speed[j] * force / eps + aux_power[j] + p_btms + p_hvac
             current, feasible = current_for_demand(u_oc, r_batt, i0, demand)
             if not feasible and on_infeasible == "stop":
                 status = "infeasible"
@@ -238,8 +272,10 @@ def run(
             "heat_entropic_W": Ce * current * (temp + KELVIN),
             "heat_to_ambient_W": UA * (temp - ambient[j]) + Q0, "heat_btms_W": q_btms,
             "btms_power_W": p_btms, "btms_mode": mode, "eta_per_s": eta,
+            "cabin_C": cabin if cabin_on else math.nan, "hvac_power_W": p_hvac,
+            "hvac_heat_W": heater - cooler, "heat_to_pack_W": q_in,
         }  # fmt: skip
-        for k in COLUMNS:
+        for k in COLUMNS + CABIN_COLUMNS:
             out[k].append(row[k])
         floor = p.get("battery.soc_floor_pct", 0.0)
         if j > 0 and soc <= floor and stop_at_floor:
@@ -251,11 +287,21 @@ def run(
         # Eq. 1-6: C dT/dt = R i^2 + Ce i (T + 273) - UA (T - T_amb) - Q0 + Q_btms
         #          (- UA_cool (T - T_coolant) while cooling)
         sink = UA * ambient[j] + (ua_cool * coolant if mode == COOL else 0.0)
-        tau = (R * current**2 + Ce * KELVIN * current + sink - Q0 + q_btms) / C  # Eq. 5
+        tau = (R * current**2 + Ce * KELVIN * current + sink - Q0 + q_btms + q_in) / C  # Eq. 5
         if integrator == "exact":
             temp = exact_step(temp, tau, eta, dt)
         else:
             temp = temp + (tau - eta * temp) * dt  # Eq. 17
+        if cabin_on:
+            ua_c, c_c = p["hvac.cabin_conductance_W_K"], p["hvac.cabin_heat_capacity_J_K"]
+            gains = p.get("hvac.solar_gain_W", 0.0) + p.get("hvac.internal_gain_W", 0.0)
+            f = p.get("hvac.heater_to_pack_fraction", 0.0)
+            tau_c = (ua_c * ambient[j] + gains + (1.0 - f) * heater - cooler) / c_c
+            eta_c = ua_c / c_c
+            if integrator == "exact":
+                cabin = exact_step(cabin, tau_c, eta_c, dt)
+            else:
+                cabin = cabin + (tau_c - eta_c * cabin) * dt
         charge_Ah += current * dt / 3600.0  # Eq. 18
         energy_Wh += voltage * current * dt / 3600.0  # Eq. 19
         distance_km += speed[j] * dt / 1000.0  # Eq. 20

@@ -184,6 +184,11 @@ def pack_drives(drives: Sequence[Cycle | str]) -> PackedDrives:
         k: [] for k in ("t", "v", "a", "s", "c", "w", "p", "amb", "pres", "cur", "btms")
     }
     for cyc in cycles:
+        if cyc.heat_W is not None:
+            raise InputError(
+                f"{cyc.name}: heat_W: a drive's heat input into the pack is taken by simulate "
+                "and validate, not by simulate_batch (drop the channel or run simulate)"
+            )
         n = len(cyc)
         t = np.ascontiguousarray(cyc.time_s, dtype=float)
         v = np.ascontiguousarray(cyc.speed_mps, dtype=float)
@@ -381,6 +386,7 @@ def _summary_frame(
         "current_min_A": s[:, core.S_CURRENT_MIN],
         "current_rms_A": rms,
         "btms_energy_kWh": s[:, core.S_BTMS_ENERGY_J] / 3.6e6,
+        "hvac_energy_kWh": s[:, core.S_HVAC_ENERGY_J] / 3.6e6,
         "trace_miss_s": s[:, core.S_TRACE_MISS_S],
         "regen_limited_s": s[:, core.S_REGEN_LIMITED_S],
         "soc_max_pct": s[:, core.S_SOC_MAX],

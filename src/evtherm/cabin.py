@@ -1,0 +1,88 @@
+"""The cabin and its climate control (issue 12): the documented NumPy form of each equation.
+
+The cabin is one lumped mass (model notes, "Beyond the paper"; FASTSim 3's lumped cabin is the
+same family)::
+
+    C_cab dT_cab/dt = UA_cab (T_amb - T_cab) + Q_solar + Q_int + Q_cabin
+
+The controller asks for the heat that holds the cabin against its losses and closes the gap
+to the set point with a time constant ``tau``::
+
+    Q = UA_cab (T_cab - T_amb) - Q_solar - Q_int + C_cab/tau (T_set - T_cab)
+
+so that, unsaturated, ``dT_cab/dt = (T_set - T_cab)/tau``. ``Q > 0`` is heat from the heater,
+which delivers ``Q_h = min(Q/(1 - f), Q_h,max)``: a share ``f`` (``hvac.heater_to_pack_fraction``)
+goes into the pack through the coolant loop (the BMW i3), ``(1 - f) Q_h`` into the cabin.
+``Q < 0`` is heat the A/C removes, ``Q_c = min(-Q, Q_c,max)``. Electrical power drawn from the
+pack: ``Q_h/COP_h(T_amb) + Q_c/COP_c(T_amb)``, each COP a line in the ambient
+(:func:`cop`). The coefficients are evaluated at the start of a step and held over it; the
+cabin temperature then moves by the exact step of ``dT/dt = tau_c - eta_c T`` (the pack's
+Eq. 16).
+
+The compiled engine computes the same in :func:`evtherm.engine.step.cabin_terms` (held equal
+to :func:`controller` by ``tests/test_cabin.py``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .params import HVAC_COP_AMBIENT_RANGE_C, HvacParams
+from .thermal import exact_step
+
+__all__ = ["controller", "cop", "exact_step", "heater_cop", "ac_cop"]
+
+
+def cop(ambient_C: ArrayLike, cop_ref: float, cop_per_K: float, reference_C: float) -> np.ndarray:
+    """``cop_ref + cop_per_K (T - T_ref)`` at the ambient clamped to -40..60 C [-]."""
+    low, high = HVAC_COP_AMBIENT_RANGE_C
+    t = np.clip(np.asarray(ambient_C, dtype=float), low, high)
+    return cop_ref + cop_per_K * (t - reference_C)
+
+
+def heater_cop(hvac: HvacParams, ambient_C: ArrayLike) -> np.ndarray:
+    """The heater's COP against the ambient (a PTC heater: 1)."""
+    return cop(ambient_C, hvac.heater_cop_at_0C, hvac.heater_cop_per_K, 0.0)
+
+
+def ac_cop(hvac: HvacParams, ambient_C: ArrayLike) -> np.ndarray:
+    """The A/C's COP against the ambient."""
+    return cop(ambient_C, hvac.ac_cop_at_25C, hvac.ac_cop_per_K, 25.0)
+
+
+def controller(hvac: HvacParams, cabin_C: ArrayLike, ambient_C: ArrayLike) -> dict:
+    """The climate control at a cabin and ambient temperature (arrays broadcast).
+
+    Returns
+    -------
+    dict
+        ``heater_W`` (heat from the heater), ``cooler_W`` (heat the A/C removes),
+        ``electrical_W`` (drawn from the pack), ``to_pack_W``, ``to_cabin_W`` (net heat into
+        the cabin) and ``tau_K_s``, ``eta_per_s``: the coefficients of
+        ``dT_cab/dt = tau - eta T_cab``.
+    """
+    cabin = np.asarray(cabin_C, dtype=float)
+    ambient = np.asarray(ambient_C, dtype=float)
+    ua, c_cab = hvac.cabin_conductance_W_K, hvac.cabin_heat_capacity_J_K
+    gains = hvac.solar_gain_W + hvac.internal_gain_W
+    f = hvac.heater_to_pack_fraction
+    want = (
+        ua * (cabin - ambient)
+        - gains
+        + c_cab / hvac.control_time_constant_s * (hvac.setpoint_C - cabin)
+    )
+    inv_share = 1.0 / (1.0 - f) if f < 1.0 else 0.0
+    heater = np.minimum(np.maximum(want, 0.0) * inv_share, hvac.heater_max_W)
+    cooler = np.minimum(np.maximum(-want, 0.0), hvac.ac_max_W)
+    electrical = heater / heater_cop(hvac, ambient) + cooler / ac_cop(hvac, ambient)
+    to_cabin = (1.0 - f) * heater - cooler
+    return {
+        "heater_W": heater,
+        "cooler_W": cooler,
+        "electrical_W": electrical,
+        "to_pack_W": f * heater,
+        "to_cabin_W": to_cabin,
+        "tau_K_s": (ua * ambient + gains + to_cabin) / c_cab,
+        "eta_per_s": np.full_like(cabin, ua / c_cab),
+    }
