@@ -159,8 +159,10 @@ def cabin_control(p, cabin, ambient):
     ua, C = p["hvac.cabin_conductance_W_K"], p["hvac.cabin_heat_capacity_J_K"]
     gains = p.get("hvac.solar_gain_W", 0.0) + p.get("hvac.internal_gain_W", 0.0)
     f = p.get("hvac.heater_to_pack_fraction", 0.0)
-    need = ua * (cabin - ambient) - gains + C / p["hvac.control_time_constant_s"] * (
-        p["hvac.setpoint_C"] - cabin
+    need = (
+        ua * (cabin - ambient)
+        - gains
+        + C / p["hvac.control_time_constant_s"] * (p["hvac.setpoint_C"] - cabin)
     )
     heater = min(need / (1.0 - f), p["hvac.heater_max_W"]) if need > 0 else 0.0
     cooler = min(-need, p["hvac.ac_max_W"]) if need < 0 else 0.0
