@@ -9,9 +9,11 @@ temperature and current; 5 s means) and fits, on the fit trips of ``docs/validat
 (winter B02, B05, B11, B16, B18, B20, B22, B24; summer A01, A03, ..., A23), validating on the
 others:
 
-1. **heater-to-pack fraction** ``f``: the pack's heat balance of the preset
-   (``C dT/dt = UA (T_amb - T) + R i^2 - Q0 + f P_heater``) with only ``f`` free, on the
-   winter fit trips' pack temperature (measured current);
+1. **heater-to-pack fraction** ``f``: the pack's heat balance of the preset as the package
+   computes it (``evtherm.validate`` from the measured current, with the preset's R(T)), with
+   only ``f`` free, on the winter fit trips' pack temperature: a grid of ``f`` per trip, the
+   minimum of the summed squares refined by a parabola (the pack is the package's model here,
+   R(T) included: a constant-R balance written out here wants twice the heat);
 2. **cabin capacity and conductance** ``C_cab``, ``UA_cab`` and the internal gain ``Q_int``
    (occupants, fan, electronics): ``C_cab dT/dt = UA_cab (T_amb - T) + Q_int + (1 - f) P_heater``
    (PTC heater, COP 1), on the winter fit trips' cabin sensor; the sensor reads a floor of
@@ -20,9 +22,10 @@ others:
    ``Q_solar``: ``C_cab dT/dt = UA_cab (T_amb - T) + Q_int + Q_solar - COP_cab P_ac`` on the
    summer fit trips (``C_cab``, ``UA_cab`` and ``Q_int`` from step 2); the sensor's ceiling
    (39.8 C) ends a trip's start the same way as the floor;
-4. **chiller**: the heat the refrigerant removes from the pack on TripA07 while the
-   active-cooling rule of ``identify.screen`` holds (A/C >= 1000 W, pack >= 30 C), as a constant
-   ``Q_chiller`` (the BTMS thermostat's cooling power), and its share of the A/C power;
+4. **chiller**: the heat the refrigerant removes from the pack on TripA07 (the only actively
+   cooled trip) as the BTMS thermostat's constant cooling power (on above 30 C, off below
+   28 C, as the active-cooling rule of ``identify.screen``), through the package as in 1 (a
+   grid); its share of the A/C power while cooling;
 5. **controller**: the set point tracked (the overview's target, 22 C in every winter trip,
    plus the sensor's steady offset), the heater's maximum power (99th percentile of the
    logged heater power), and the controller's time constant, fitted so that the modelled
@@ -241,11 +244,69 @@ def fit_controller(trips, c_cab, ua, q_int, share, setpoint, q_max):
     return float(sol.x[0] * 100.0)
 
 
-def fit_all(winter, summer, a07):
-    f = fit_fraction(winter)
+# ------------------------------------------------------------------------------------------
+# 1, 4 through the package (the pack model with R(T) is the package's)
+# ------------------------------------------------------------------------------------------
+FRACTION_GRID = np.round(np.arange(0.0, 0.2001, 0.01), 3)
+CHILLER_GRID_W = np.arange(0.0, 3001.0, 100.0)
+PRESET = "bmw-i3-60ah"
+
+
+def _package():
+    import sys
+
+    sys.path.insert(0, str(ROOT / "src"))
+    from evtherm import load_params
+    from evtherm.io import load_bmw_i3_tum
+    from evtherm.validate import validate_drive
+
+    return load_params, load_bmw_i3_tum, validate_drive
+
+
+ROWS: dict[str, int] = {}
+
+
+def engine_sse(data: Path, trip: str, values: list[dict]) -> np.ndarray:
+    """Sum of squared pack-temperature errors of ``trip`` from its current, per value set
+    (the trip's row count goes to :data:`ROWS`)."""
+    load_params, load_i3, validate_drive = _package()
+    drive = load_i3(data / f"{trip}.csv.gz")
+    base = load_params(PRESET)
+    ROWS[trip] = len(drive.data)
+    out = []
+    for v in values:
+        m = validate_drive(drive, base.with_values(v), "current").metrics
+        out.append(m["temperature_rmse_C"] ** 2 * len(drive.data))
+    return np.array(out)
+
+
+def grid_minimum(grid: np.ndarray, sse: np.ndarray) -> float:
+    """The minimum of a sampled curve, refined by the parabola through its three points."""
+    k = int(np.argmin(sse))
+    if 0 < k < len(grid) - 1:
+        y0, y1, y2 = sse[k - 1], sse[k], sse[k + 1]
+        h = grid[1] - grid[0]
+        den = y0 - 2 * y1 + y2
+        if den > 0:
+            return float(grid[k] + 0.5 * h * (y0 - y2) / den)
+    return float(grid[k])
+
+
+CHILLER_VALUES = {
+    "btms.cooling_setpoint_C": 29.0,
+    "btms.hysteresis_K": 2.0,
+    "btms.cop_cooling": 1.0,
+}
+
+
+def fit_all(winter, summer, a07, fraction_sse, chiller_sse):
+    names = [d["name"] for d in winter]
+    f = grid_minimum(FRACTION_GRID, sum(fraction_sse[n] for n in names))
     c_cab, ua, q_int = fit_winter_cabin(winter, f)
     cop_ac, q_solar = fit_summer_cabin(summer, c_cab, ua, q_int)
-    q_chiller, ac_on, _ = fit_chiller(a07, f)
+    q_chiller = grid_minimum(CHILLER_GRID_W, chiller_sse)
+    chill = chill_mask(a07)
+    ac_on = float(np.mean(a07["ac_W"][chill > 0])) if chill.any() else math.nan
     steady = np.concatenate([d["cabin"][len(d["cabin"]) // 2 :] for d in winter])
     setpoint = float(np.median(steady))
     q_max = float(np.median([np.percentile(d["heater_W"], 99) for d in winter]))
@@ -297,8 +358,6 @@ def evaluate(fit, trips, *, winter):
                     "heater_energy_error_pct": 100
                     * (np.sum(heater) - np.sum(d["heater_W"][s:]))
                     / np.sum(d["heater_W"][s:]),
-                    "pack_rmse_C": rmse(pack_path(d, f), d["pack"]),
-                    "pack_rmse_no_heating_C": rmse(pack_path(d, 0.0), d["pack"]),
                 }
             )
         else:
@@ -322,13 +381,20 @@ def main(argv=None) -> None:
     winter = [trips[t] for t in WINTER_FIT]
     summer = [trips[t] for t in SUMMER_FIT]
     a07 = trips["TripA07"]
-    fit = fit_all(winter, summer, a07)
+    fraction_sse = {
+        t: engine_sse(args.data, t, [{"hvac.heater_to_pack_fraction": f} for f in FRACTION_GRID])
+        for t in WINTER_FIT + WINTER_VAL
+    }
+    chiller_sse = engine_sse(
+        args.data, "TripA07", [CHILLER_VALUES | {"btms.cooling_power_W": q} for q in CHILLER_GRID_W]
+    )
+    fit = fit_all(winter, summer, a07, fraction_sse, chiller_sse)
     rng = np.random.default_rng(args.seed)
     boots = []
     for _ in range(args.boot):
         w = [winter[i] for i in rng.integers(0, len(winter), len(winter))]
         s = [summer[i] for i in rng.integers(0, len(summer), len(summer))]
-        boots.append(fit_all(w, s, a07))
+        boots.append(fit_all(w, s, a07, fraction_sse, chiller_sse))
     intervals = {
         k: [float(np.percentile([b[k] for b in boots], q)) if boots else math.nan
             for q in (2.5, 97.5)]
@@ -338,8 +404,31 @@ def main(argv=None) -> None:
     for k, v in fit.items():
         lo, hi = intervals[k]
         print(f"{k:28s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]")
+    n_rows = ROWS
+    pack = {}
+    for t in WINTER_FIT + WINTER_VAL:
+        curve = fraction_sse[t]
+        at_fit = float(np.interp(fit["heater_to_pack_fraction"], FRACTION_GRID, curve))
+        pack[t] = {
+            "pack_rmse_C": math.sqrt(at_fit / n_rows[t]),
+            "pack_rmse_no_heating_C": math.sqrt(curve[0] / n_rows[t]),
+        }
+    print("\npack temperature RMSE from current (package), heater share f / none:")
+    for t, v in pack.items():
+        tag = "fit" if t in WINTER_FIT else "val"
+        print(f"  {t} ({tag}): {v['pack_rmse_C']:.3f} / {v['pack_rmse_no_heating_C']:.3f} C")
+    at_q = float(np.interp(fit["chiller_heat_W"], CHILLER_GRID_W, chiller_sse))
+    pack["TripA07"] = {
+        "pack_rmse_C": math.sqrt(at_q / ROWS["TripA07"]),
+        "pack_rmse_no_chiller_C": math.sqrt(chiller_sse[0] / ROWS["TripA07"]),
+    }
+    print(
+        f"  TripA07 (chiller): {pack['TripA07']['pack_rmse_C']:.3f} C, "
+        f"without {pack['TripA07']['pack_rmse_no_chiller_C']:.3f} C"
+    )
     report = {
         "fit": fit,
+        "pack_from_current": pack,
         "interval_95": intervals,
         "bootstrap": args.boot,
         "winter_fit": evaluate(fit, winter, winter=True),

@@ -648,6 +648,7 @@ def drive_cycle(drive, use_aux: bool = True) -> Cycle:
         ambient_C=drive.ambient_C,
         current_A=drive.current_A,
         aux_power_W=drive.aux_power_W if use_aux else None,
+        heat_W=getattr(drive, "heat_W", None),
     )
 
 

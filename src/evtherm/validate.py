@@ -7,8 +7,18 @@ Two modes (``drive_from``):
 * ``"speed"`` - the full chain from the measured speed, grade, ambient and auxiliary power
   (vehicle, current, thermal and charge models together).
 
-Every run starts from the drive's first measured temperature and SOC: nothing measured later
-in the drive enters the prediction. The metrics of the contract
+Two climate-control modes (``hvac``, issue 12):
+
+* ``"logged"`` - the measured heater and A/C power enter as an auxiliary load (the default);
+  a share ``hvac.heater_to_pack_fraction`` (or ``heating_gain``) of the measured heater power
+  heats the pack through the drive's ``heat_W`` channel of the one engine;
+* ``"model"`` - the modelled cabin and climate control of the ``hvac`` group (switched on),
+  which needs only speed, grade and ambient and the set point: the logged heater and A/C
+  power are not used (they are the prediction's yardstick: ``cabin_rmse_C``,
+  ``heater_rmse_pct_of_mean``, ``hvac_energy_error_pct``).
+
+Every run starts from the drive's first measured temperature and SOC (and cabin temperature):
+nothing measured later in the drive enters the prediction. The metrics of the contract
 (``../shared/docs/architecture.md``) are ``temperature_rmse_C``, ``temperature_max_abs_C``,
 ``soc_final_error_pct``, ``current_rmse_A`` and ``energy_error_pct`` (model minus measured).
 """
@@ -39,6 +49,13 @@ METRIC_KEYS = (
     "current_rmse_A",
     "energy_error_pct",
 )
+#: The BTMS cooling's COP in ``hvac="logged"`` mode on data with an A/C channel: its electrical
+#: power is in that channel (the i3's chiller runs on the A/C compressor), so it draws ~0 more.
+LOGGED_CHILLER_COP = 1e12
+#: Climate-control modes of :func:`validate_drive` (issue 12).
+HVAC_MODES = ("logged", "model")
+#: Metrics of the modelled climate control (``hvac="model"``).
+HVAC_METRIC_KEYS = ("cabin_rmse_C", "heater_rmse_pct_of_mean", "hvac_energy_error_pct")
 
 
 @dataclass
@@ -65,6 +82,7 @@ def validate_drive(
     use_aux: bool = True,
     t0_C: float | None = None,
     heating_gain: float | None = None,
+    hvac: str = "logged",
 ) -> DriveValidation:
     """Predict one measured drive and compare with its measurements.
 
@@ -82,9 +100,11 @@ def validate_drive(
         Initial temperature [C]; the first measured temperature when None.
     heating_gain : float, optional
         Fraction of the measured heater power that heats the pack [-] (as fitted by
-        ``evtherm fit --heating-input``); the temperature is then recomputed from the run's
-        current with that heat input by :func:`evtherm.identify.thermal.simulate_temperature`
-        (the same exact step).
+        ``evtherm fit --heating-input``): sets ``hvac.heater_to_pack_fraction``, whose heat
+        enters the run's own heat balance (the drive's ``heat_W`` channel in ``"logged"``
+        mode, the modelled heater's share in ``"model"`` mode).
+    hvac : {"logged", "model"}
+        The measured heater and A/C power as a load, or the modelled climate control.
 
     Returns
     -------
@@ -97,6 +117,9 @@ def validate_drive(
         ``energy_model_Wh``, ``duration_s``, ``distance_km``.
     """
     uses_measured_current(drive_from)
+    if hvac not in HVAC_MODES:
+        raise InputError(f"hvac (--hvac) {hvac!r}: expected one of {', '.join(HVAC_MODES)}")
+    modelled = hvac == "model"
     d = drive if isinstance(drive, DriveArrays) else drive_arrays(drive, use_aux=use_aux)
     if drive_from == "current" and d.current_A is None:
         raise InputError(
@@ -106,24 +129,44 @@ def validate_drive(
     if t0_C is None and d.temperature_C is not None:
         t0_C = float(d.temperature_C[0])
     soc0 = float(d.soc_pct[0]) if d.soc_pct is not None else None
-    cycle = drive_cycle(d, use_aux=use_aux)
+    if heating_gain is not None:
+        if not modelled and d.heater_power_W is None:
+            raise InputError(
+                f"{d.source or d.name}: a heating gain needs a heater_power_W column, which "
+                f"drive {d.name!r} does not have"
+            )
+        params = params.with_values(
+            {"hvac.heater_to_pack_fraction": heating_gain}, source="validate --heating-gain"
+        )
+    fraction = params.hvac.heater_to_pack_fraction
+    if modelled:
+        values: dict = {"hvac.enabled": 1.0}
+        if d.cabin_C is not None:
+            low, _high = d.meta.get("cabin_sensor_range_C", (-np.inf, np.inf))
+            first = float(d.cabin_C[0])
+            # a reading at the sensor's floor is a bound: the parked cabin is at most there,
+            # taken at the ambient (soaked) when that is lower
+            if first <= low and d.ambient_C is not None:
+                first = min(first, float(d.ambient_C[0]))
+            values["hvac.cabin_initial_C"] = first
+        params = params.with_values(values)
+        cycle = drive_cycle(d, use_aux=False)
+    else:
+        cycle = drive_cycle(d, use_aux=use_aux)
+        if params.hvac.enabled:
+            params = params.with_values({"hvac.enabled": 0.0})  # the logged power instead
+        if use_aux and d.ac_power_W is not None and params.btms.cooling_power_W > 0:
+            # the chiller's compressor power is in the logged A/C channel already: the BTMS
+            # keeps its heat, not a second electrical draw
+            params = params.with_values({"btms.cop_cooling": LOGGED_CHILLER_COP})
+        if fraction > 0.0 and d.heater_power_W is not None:
+            logged_heat = fraction * np.clip(d.heater_power_W, 0.0, None)
+            cycle.heat_W = logged_heat if cycle.heat_W is None else cycle.heat_W + logged_heat
     result = simulate(
         cycle, params, t0_C=t0_C, soc0_pct=soc0, drive_from=drive_from, stop_at_floor=False
     )
     ts = result.timeseries
     model = {c: ts[c].to_numpy() for c in ("current_A", "temperature_C", "soc_pct", "energy_Wh")}
-    if heating_gain is not None:
-        from .identify.thermal import simulate_temperature
-
-        if d.heater_power_W is None:
-            raise InputError(
-                f"{d.source or d.name}: a heating gain needs a heater_power_W column, which "
-                f"drive {d.name!r} does not have"
-            )
-        model["temperature_C"] = simulate_temperature(
-            [d], params, initial_C=[t0_C], current=[model["current_A"]],
-            heat_W=[d.heater_power_W], heat_gain=heating_gain,
-        )[0]  # fmt: skip
     model["speed_mps"] = ts["speed_mps"].to_numpy()
     measured: dict = {"speed_mps": d.speed_mps}
     metrics: dict = {k: None for k in METRIC_KEYS}
@@ -132,6 +175,10 @@ def validate_drive(
     metrics["distance_km"] = float(np.sum(d.speed_mps[:-1] * np.diff(d.time_s)) / 1000.0)
     metrics["initial_temperature_C"] = t0_C
     metrics["heating_gain"] = heating_gain
+    metrics["hvac"] = hvac
+    metrics["heater_to_pack_fraction"] = fraction
+    if modelled:
+        _hvac_metrics(d, ts, model, measured, metrics)
     if d.temperature_C is not None:
         err = model["temperature_C"] - d.temperature_C
         measured["temperature_C"] = d.temperature_C
@@ -174,10 +221,44 @@ def validate_drive(
     return DriveValidation(d.name, metrics, d.time_s, measured, model, list(result.warnings))
 
 
+def _hvac_metrics(d: DriveArrays, ts, model: dict, measured: dict, metrics: dict) -> None:
+    """Modelled climate control against the logged one: cabin, heater and HVAC energy."""
+    model["cabin_C"] = ts["cabin_C"].to_numpy()
+    model["hvac_power_W"] = ts["hvac_power_W"].to_numpy()
+    heat = ts["hvac_heat_W"].to_numpy()
+    model["heater_W"] = np.clip(heat, 0.0, None)
+    if d.cabin_C is not None:
+        measured["cabin_C"] = d.cabin_C
+        # only readings inside the sensor's range (its ends are bounds, not readings)
+        low, high = d.meta.get("cabin_sensor_range_C", (-np.inf, np.inf))
+        inside = (d.cabin_C > low) & (d.cabin_C < high)
+        if inside.any():
+            err = model["cabin_C"][inside] - d.cabin_C[inside]
+            metrics["cabin_rmse_C"] = float(np.sqrt(np.mean(err**2)))
+            metrics["cabin_bias_C"] = float(np.mean(err))
+            metrics["cabin_samples_used"] = int(inside.sum())
+    dt = np.diff(d.time_s)
+    if d.heater_power_W is not None:
+        logged = np.clip(d.heater_power_W, 0.0, None)
+        measured["heater_W"] = logged
+        mean = float(np.mean(logged))
+        rmse = _rmse(model["heater_W"], logged)
+        metrics["heater_rmse_W"] = rmse
+        metrics["heater_rmse_pct_of_mean"] = 100.0 * rmse / mean if mean > 0 else None
+    parts = [x for x in (d.heater_power_W, d.ac_power_W) if x is not None]
+    if parts:
+        logged_hvac = np.clip(sum(parts), 0.0, None)
+        e_log = float(np.sum(logged_hvac[:-1] * dt))
+        e_mod = float(np.sum(model["hvac_power_W"][:-1] * dt))
+        metrics["hvac_energy_logged_Wh"] = e_log / 3600.0
+        metrics["hvac_energy_model_Wh"] = e_mod / 3600.0
+        metrics["hvac_energy_error_pct"] = 100.0 * (e_mod - e_log) / e_log if e_log > 0 else None
+
+
 def summarise(results: Sequence[DriveValidation]) -> dict:
     """Median, mean and worst of each metric over drives (None-valued drives left out)."""
     out: dict = {"n_drives": len(results)}
-    for key in (*METRIC_KEYS, "current_rmse_pct_of_peak"):
+    for key in (*METRIC_KEYS, "current_rmse_pct_of_peak", *HVAC_METRIC_KEYS):
         vals = np.array([r.metrics[key] for r in results if r.metrics.get(key) is not None])
         if vals.size == 0:
             continue
@@ -199,10 +280,11 @@ def validate(
     *,
     use_aux: bool = True,
     heating_gain: float | None = None,
+    hvac: str = "logged",
 ) -> tuple[list[DriveValidation], dict]:
     """Validate a parameter set on several drives; returns per-drive results and a summary."""
     results = [
-        validate_drive(d, params, drive_from, use_aux=use_aux, heating_gain=heating_gain)
+        validate_drive(d, params, drive_from, use_aux=use_aux, heating_gain=heating_gain, hvac=hvac)
         for d in bar(drives, desc="validate", unit="drive")
     ]
     return results, summarise(results)
@@ -235,7 +317,8 @@ def draw_validation(result: DriveValidation, title: str | None = None):
     t = result.time_s / 60.0
     panels = [("speed_mps", "speed [km/h]", 3.6)]
     for key, label in (("current_A", "current [A]"), ("temperature_C", "temperature [C]"),
-                       ("soc_pct", "SOC [%]")):  # fmt: skip
+                       ("soc_pct", "SOC [%]"), ("cabin_C", "cabin [C]"),
+                       ("heater_W", "heater [W]")):  # fmt: skip
         if key in result.measured:
             panels.append((key, label, 1.0))
     fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.2 * len(panels) + 0.6), sharex=True,

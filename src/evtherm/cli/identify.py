@@ -135,7 +135,13 @@ def register(subparsers) -> dict:
     )  # fmt: skip
     val.add_argument(
         "--heating-gain", type=float, metavar="G",
-        help="fraction of the measured heater power that heats the pack (from fit --heating-input)",
+        help="fraction of the heater power that heats the pack (sets "
+        "hvac.heater_to_pack_fraction; from fit --heating-input)",
+    )  # fmt: skip
+    val.add_argument(
+        "--hvac", choices=["logged", "model"], default="logged",
+        help="climate control: the logged heater and A/C power as a load (default) or the "
+        "modelled cabin of the hvac parameters (needs only speed, grade, ambient, set point)",
     )  # fmt: skip
     val.add_argument("--out", required=True, metavar="DIR", help="output folder")
     return {"fit": cmd_fit, "validate": cmd_validate}
@@ -293,8 +299,9 @@ def cmd_validate(args) -> int:
     drives = _load(args, say)
     say(f"predicting {len(drives)} drive(s) from the measured {args.drive_from}")
     results, summary = validate(
-        drives, params, args.drive_from, use_aux=not args.no_aux, heating_gain=args.heating_gain
-    )
+        drives, params, args.drive_from, use_aux=not args.no_aux, heating_gain=args.heating_gain,
+        hvac=args.hvac,
+    )  # fmt: skip
     doc = plain_python(metrics_document(results, summary, params, args.data))
     writers = {"metrics.json": lambda p: p.write_text(json.dumps(json_safe(doc), indent=2) + "\n")}
     if not args.no_figures:
@@ -345,4 +352,16 @@ def format_metrics(results, summary) -> str:
                 else abs(summary[key]["worst_abs"])
             )
             lines.append(f"{label:28} {value:.3f}")
+    hvac_rows = [r for r in results if r.metrics.get("hvac") == "model"]
+    if hvac_rows:
+        lines.append(
+            f"{'drive':16} {'cabin rmse C':>13} {'heater rmse %':>14} {'hvac energy %':>14}"
+        )
+        for r in hvac_rows:
+            m = r.metrics
+            lines.append(
+                f"{r.name[:16]:16} {num(m.get('cabin_rmse_C'), '13.3f')} "
+                f"{num(m.get('heater_rmse_pct_of_mean'), '14.1f')} "
+                f"{num(m.get('hvac_energy_error_pct'), '+14.1f')}"
+            )
     return "\n".join(lines)

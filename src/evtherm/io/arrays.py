@@ -40,6 +40,9 @@ class DriveArrays:
         power [W] and state of charge [%], or None.
     heater_power_W : numpy.ndarray or None
         Electric heater power [W] (a possible heat input to the pack).
+    ac_power_W, cabin_C, heat_W : numpy.ndarray or None
+        A/C power [W], cabin temperature [C] and a measured heat input into the pack [W]
+        (issue 12), when the data have them.
     source : str
         The file the drive came from.
     """
@@ -57,6 +60,9 @@ class DriveArrays:
     aux_power_W: np.ndarray | None = None
     soc_pct: np.ndarray | None = None
     heater_power_W: np.ndarray | None = None
+    ac_power_W: np.ndarray | None = None
+    cabin_C: np.ndarray | None = None
+    heat_W: np.ndarray | None = None
     source: str = ""
     meta: dict = field(default_factory=dict)
 
@@ -143,6 +149,9 @@ def drive_arrays(drive, *, use_aux: bool = True) -> DriveArrays:
         aux_power_W=aux,
         soc_pct=_column(frame, "soc_pct"),
         heater_power_W=_column(frame, "heater_power_W"),
+        ac_power_W=_column(frame, "ac_power_W"),
+        cabin_C=_column(frame, "cabin_C"),
+        heat_W=_column(frame, "heat_W"),
         source=str(drive.source),
         meta=meta,
     )

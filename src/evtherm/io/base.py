@@ -64,6 +64,8 @@ _SPECS = [
     ColumnSpec("heater_power_W", "power", "W", "electric heater power"),
     ColumnSpec("ac_power_W", "power", "W", "air-conditioning compressor power"),
     ColumnSpec("aux_power_W", "power", "W", "heater + A/C power (sum of those present)"),
+    ColumnSpec("cabin_C", "temperature", "C", "cabin air temperature (the cabin sensor)"),
+    ColumnSpec("heat_W", "power", "W", "heat into the pack from outside its own balance"),
 ]
 
 _EXTRA_SPECS = [

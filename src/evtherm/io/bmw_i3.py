@@ -52,9 +52,14 @@ I3_COLUMNS: dict[str, str] = {
     "heater_can": "Heating Power CAN [kW]",
     "ac": "AirCon Power [kW]",
     "ambient": "Ambient Temperature [°C]",
+    "cabin": "Cabin Temperature Sensor [°C]",
 }
 
 _REQUIRED = ("time", "speed", "voltage", "current")
+
+#: The cabin sensor reads no lower than 10.0 C and no higher than 39.8 C (clipped: winter trips
+#: start at 10.0, sun-soaked summer trips at 39.8); readings at either end are bounds only.
+CABIN_SENSOR_RANGE_C = (10.0, 39.8)
 
 #: A trip whose heater + A/C power exceeds the battery power at standstill by more than this
 #: gets its heater channel flagged as suspect [W].
@@ -303,6 +308,10 @@ def load_bmw_i3_tum(
         origin["ac_power_W"] = found["ac"]
         conversions.append(f"ac_power_W = 1000 x '{found['ac']}' (kW -> W)")
 
+    if "cabin" in found:
+        cols["cabin_C"] = channel("cabin")
+        origin["cabin_C"] = found["cabin"]
+        meta["cabin_sensor_range_C"] = list(CABIN_SENSOR_RANGE_C)
     if "elevation" in found:
         cols["elevation_m"] = channel("elevation")
         origin["elevation_m"] = found["elevation"]
