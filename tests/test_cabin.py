@@ -287,3 +287,34 @@ def test_bad_cabin_parameters_exit_2_naming_the_key(tmp_path, assignment, key):
     assert proc.returncode == 2, proc.stderr
     assert key in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+# --------------------------------------------------------------------------------------------
+# the climate study with the cabin on
+# --------------------------------------------------------------------------------------------
+def test_climate_study_climate_control_costs_range_most_in_the_cold():
+    import copy
+
+    from evtherm.studies import DEFAULTS, run_study
+
+    s = copy.deepcopy(DEFAULTS["climate"])
+    s["sweep"]["ambient_C"] = [-7.0, 24.0, 35.0]
+    tab = run_study(s, load_params(LEAF)).table
+    assert set(tab.columns) >= {
+        "ambient_C",
+        "hvac",
+        "btms",
+        "range_km",
+        "consumption_Wh_per_km",
+        "hvac_energy_kWh",
+        "btms_energy_kWh",
+    }
+    r = tab.set_index(["ambient_C", "hvac", "btms"])["range_km"]
+    loss = {a: 1.0 - r[(a, "on", "off")] / r[(a, "off", "off")] for a in (-7.0, 24.0, 35.0)}
+    assert loss[-7.0] > 0.1  # the heater: about 3.3 kWh of the 17 kWh to empty
+    assert 0.0 <= loss[24.0] < loss[35.0] and loss[-7.0] > 3.0 * loss[35.0]
+    off = tab[tab["hvac"] == "off"]
+    assert (off["hvac_energy_kWh"] == 0.0).all()
+    # the study's energy is the pack's: the climate control's share is part of it
+    on = tab[(tab["hvac"] == "on") & (tab["btms"] == "off")]
+    assert (on["hvac_energy_kWh"] < on["energy_kWh"]).all()

@@ -52,8 +52,10 @@ def small(kind: str, **changes) -> dict:
 def test_climate_without_btms_range_does_not_depend_on_ambient(base):
     """Off = the paper's model, whose current does not depend on temperature (constant U)."""
     s = small("climate", **{"sweep.ambient_C": [-20.0, 25.0, 45.0], "drive.duration_s": 20000.0})
+    s["drive"]["precondition"] = 0.0  # soaked: the premise below
     study = run_study(s, base)
     tab = study.table
+    tab = tab[tab["hvac"] == "off"]
     off, on = tab[tab["btms"] == "off"], tab[tab["btms"] == "on"]
     assert np.ptp(off["range_km"]) == 0.0 and np.all(off["btms_energy_kWh"] == 0.0)
     assert set(off["range_basis"]) == {"reached"}
@@ -145,8 +147,9 @@ def test_study_command_writes_table_figure_and_json(tmp_path, capsys):
     names = {p.name for p in out.iterdir()}
     assert names == {"study-mini.csv", "study-mini.md", "study-mini.json", "study-mini.png"}
     doc = json.loads((out / "study-mini.json").read_text())
-    assert len(doc["table"]) == 4 and doc["scenario"]["sweep"]["ambient_C"] == [-10.0, 40.0]
-    assert "| ambient_C | btms |" in capsys.readouterr().out
+    # 2 ambients x climate control off/on x BTMS off/on
+    assert len(doc["table"]) == 8 and doc["scenario"]["sweep"]["ambient_C"] == [-10.0, 40.0]
+    assert "| ambient_C | hvac | btms |" in capsys.readouterr().out
     # a second run into the same folder refuses without --force
     assert main(["study", str(scenario), "--out", str(out)]) == 2
 
@@ -167,6 +170,7 @@ def test_climate_responses_make_the_cold_cost_range_and_split_it_by_cause(base):
     """Issue 11: with the responses on, BTMS off, range falls in the cold, and the split holds:
     off -> the paper everywhere; the air-density share has the sign of rho(T) - rho_const."""
     s = small("climate", **{"sweep.ambient_C": [-20.0, 21.0, 45.0], "drive.duration_s": 20000.0})
+    s["sweep"]["hvac"] = ["off"]
     off_study = run_study(s, base)
     off = off_study.table[off_study.table["btms"] == "off"]
     assert (off["range_terms_off_km"] == off["range_km"]).all()

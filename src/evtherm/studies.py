@@ -39,7 +39,7 @@ from . import guards
 from .charging import charge, time_where_s
 from .errors import InputError
 from .fileio import format_number
-from .params import BtmsParams, Params, load_params
+from .params import BtmsParams, HvacParams, Params, load_params
 from .progress import bar
 
 log = logging.getLogger(__name__)
@@ -52,7 +52,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "climate": {
         "kind": "climate",
         "name": "climate",
-        "description": "paper sinusoid drive until empty, soaked pack, -20 to 45 C, BTMS off/on",
+        "description": "paper sinusoid drive until empty, -20 to 45 C, climate control off/on, "
+        "BTMS off/on, cabin and pack pre-conditioned from the grid",
         "params": {"preset": "nissan-leaf-2013", "set": {}},
         "btms": {
             "heating_setpoint_C": 10.0,
@@ -63,8 +64,18 @@ DEFAULTS: dict[str, dict[str, Any]] = {
             "cop_heating": 1.0,
             "cop_cooling": 2.5,
         },
-        "drive": {"cycle": "sinusoid", "duration_s": 36000.0, "dt_s": 1.0, "soc0_pct": 97.0},
-        "sweep": {"ambient_C": [-20.0, -10.0, 0.0, 10.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0]},
+        "hvac": {"setpoint_C": 22.0},
+        "drive": {
+            "cycle": "sinusoid",
+            "duration_s": 36000.0,
+            "dt_s": 1.0,
+            "soc0_pct": 97.0,
+            "precondition": 1.0,
+        },  # fmt: skip
+        "sweep": {
+            "ambient_C": [-20.0, -10.0, -7.0, 0.0, 10.0, 20.0, 24.0, 30.0, 35.0, 40.0, 45.0],
+            "hvac": ["off", "on"],
+        },
         "limits": {"temperature_high_C": 40.0, "temperature_low_C": 0.0},
     },
     "fast-charge": {
@@ -108,7 +119,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 }
 COLD_START_CASES = ("no BTMS", "heat while driving", "pre-heat from grid", "pre-heat from pack")
 _KIND_TABLES = {
-    "climate": {"params", "btms", "drive", "sweep", "limits"},
+    "climate": {"params", "btms", "hvac", "drive", "sweep", "limits"},
     "fast-charge": {"params", "btms", "charge", "sweep", "limits"},
     "cold-start": {"params", "btms", "ambient", "drive", "preheat", "cases", "limits"},
 }
@@ -248,6 +259,19 @@ def _check_scenario(s: dict, origin: str) -> None:
     guards.check_scenario_numbers(s, DEFAULTS[kind], origin)
     if kind == "climate":
         _numbers(s["sweep"]["ambient_C"], f"{origin}: sweep.ambient_C", -60.0, 60.0)
+        hvac_keys = {f.name for f in dataclasses.fields(HvacParams)} - {"enabled"}
+        for key in s["hvac"]:
+            if key not in hvac_keys:
+                hint = difflib.get_close_matches(key, sorted(hvac_keys), n=1)
+                suggestion = f"; did you mean {hint[0]!r}?" if hint else ""
+                raise InputError(f"{origin}: unknown key hvac.{key}{suggestion}")
+        modes = s["sweep"].get("hvac", ["off", "on"])
+        if not isinstance(modes, list) or not modes or any(m not in ("off", "on") for m in modes):
+            raise InputError(f"{origin}: sweep.hvac = {modes!r}: expected a list of off, on")
+        if s["drive"].get("precondition", 1.0) not in (0.0, 1.0):
+            raise InputError(
+                f"{origin}: drive.precondition = {s['drive']['precondition']!r}: expected 0 or 1"
+            )
     elif kind == "fast-charge":
         _numbers(s["sweep"]["c_rate"], f"{origin}: sweep.c_rate", 1e-3, 20.0)
         _numbers(s["sweep"]["cooling_power_W"], f"{origin}: sweep.cooling_power_W", 0.0, 1e6)
@@ -357,25 +381,32 @@ def climate_causes(params: Params) -> list[tuple[str, Params]]:
 
 
 def climate_study(scenario: dict, params: Params, jit: bool = True) -> StudyResult:
-    """The same drive at each ambient temperature, with the BTMS off and on.
+    """The same drive at each ambient temperature, climate control off and on, BTMS off and on.
 
-    The pack is soaked: it starts at the ambient temperature. "off" runs the parameter set with
-    the BTMS schedule at zero throughout; "on" runs it with the scenario's ``btms`` table. Each
+    "hvac off" runs the parameter set with the cabin model off (``hvac.enabled = 0``); "hvac
+    on" switches it on with the scenario's ``hvac`` table (the set point...): the climate
+    control's electrical power is drawn from the pack (``hvac_energy_kWh``). "btms off" runs
+    with the BTMS schedule at zero throughout, "btms on" with the scenario's ``btms`` table.
+    With ``drive.precondition = 1`` (default) the car leaves pre-conditioned from the grid:
+    the cabin at its set point (climate control on) and the pack brought into its thermostat
+    band (BTMS on: to the heating set point when the ambient is below it, to the cooling set
+    point when above); otherwise, and for what is off, it starts soaked at the ambient. Each
     run goes until the drive ends, the SOC floor or the voltage cut-off.
 
-    For the BTMS-off runs the range lost to each response to temperature and load is split out
-    (:func:`climate_causes`): ``range_terms_off_km`` is the range with all of them off (the
-    paper's model, the same at every ambient), and ``range_loss_<cause>_km`` what switching
-    that cause on costs, in the order of :data:`CLIMATE_CAUSES`; they add up to
+    For the runs with both off the range lost to each response to temperature and load is
+    split out (:func:`climate_causes`): ``range_terms_off_km`` is the range with all of them
+    off (the paper's model, the same at every ambient), and ``range_loss_<cause>_km`` what
+    switching that cause on costs, in the order of :data:`CLIMATE_CAUSES`; they add up to
     ``range_terms_off_km - range_km``.
 
     Returns
     -------
     StudyResult
-        ``table`` columns: ``ambient_C, btms, range_km, range_basis, consumption_Wh_per_km,
-        energy_kWh, btms_energy_kWh, distance_km, soc_final_pct, temperature_min_C,
-        temperature_max_C, temperature_final_C, time_below_low_s, time_above_high_s,
-        trace_miss_s, regen_limited_s, range_terms_off_km, range_loss_<cause>_km``.
+        ``table`` columns: ``ambient_C, hvac, btms, range_km, range_basis,
+        consumption_Wh_per_km, energy_kWh, hvac_energy_kWh, btms_energy_kWh, distance_km,
+        soc_final_pct, temperature_min_C, temperature_max_C, temperature_final_C,
+        cabin_final_C, time_below_low_s, time_above_high_s, trace_miss_s, regen_limited_s,
+        range_terms_off_km, range_loss_<cause>_km``.
     """
     import pandas as pd
 
@@ -385,57 +416,98 @@ def climate_study(scenario: dict, params: Params, jit: bool = True) -> StudyResu
     drive = scenario["drive"]
     limits = scenario["limits"]
     high, low = float(limits["temperature_high_C"]), float(limits["temperature_low_C"])
+    precondition = float(drive.get("precondition", 1.0)) == 1.0
     base_cycle = load_cycle(drive["cycle"], duration_s=drive.get("duration_s"),
                             dt_s=drive.get("dt_s", 1.0))  # fmt: skip
-    with_btms = _with_btms(params, scenario["btms"])
-    levels = climate_causes(params)
+    hvac_modes = scenario["sweep"].get("hvac", ["off", "on"])
+    hvac_on = {f"hvac.{k}": v for k, v in scenario.get("hvac", {}).items()}
+    sets = {
+        "off": params.with_values({"hvac.enabled": 0.0}) if params.hvac.enabled else params,
+        "on": params.with_values({**hvac_on, "hvac.enabled": 1.0}, source="scenario hvac"),
+    }
+    bt = scenario["btms"]
+    levels = climate_causes(sets["off"])
     rows, runs, notes = [], {}, []
     off_schedule = np.zeros(len(base_cycle))
     for ambient in bar(scenario["sweep"]["ambient_C"], desc="climate", unit="ambient"):
-        cycle = dataclasses.replace(base_cycle, ambient_C=np.full(len(base_cycle), float(ambient)))
+        ambient = float(ambient)
+        cycle = dataclasses.replace(base_cycle, ambient_C=np.full(len(base_cycle), ambient))
         off_cycle = dataclasses.replace(cycle, btms_enable=off_schedule)
-        for label, p, cyc in (("off", params, off_cycle), ("on", with_btms, cycle)):
-            result = simulate(cyc, p, t0_C=float(ambient), soc0_pct=drive.get("soc0_pct"),
-                              jit=jit)  # fmt: skip
-            ts = result.timeseries
-            t = ts["time_s"].to_numpy()
-            temp = ts["temperature_C"].to_numpy()
-            s = result.summary
-            row = {
-                "ambient_C": float(ambient),
-                "btms": label,
-                "range_km": s["range_km"],
-                "range_basis": s["range_basis"],
-                "consumption_Wh_per_km": s["consumption_Wh_per_km"],
-                "energy_kWh": s["energy_kWh"],
-                "btms_energy_kWh": s["btms_energy_kWh"],
-                "distance_km": s["distance_km"],
-                "soc_final_pct": s["soc_final_pct"],
-                "temperature_min_C": s["temperature_min_C"],
-                "temperature_max_C": s["temperature_max_C"],
-                "temperature_final_C": s["temperature_final_C"],
-                "time_below_low_s": time_where_s(t, temp < low),
-                "time_above_high_s": time_where_s(t, temp > high),
-                "trace_miss_s": s.get("trace_miss_s", 0.0),
-                "regen_limited_s": s.get("regen_limited_s", 0.0),
-            }  # fmt: skip
-            if label == "off":
-                row.update(_cause_split(off_cycle, levels, float(ambient), drive, jit))
-            rows.append(row)
-            runs[f"{ambient:g}C-{label}"] = result
-            notes.extend(
-                f"{ambient:g} C, BTMS {label}: {w}" for w in result.warnings
-                if "floor" not in w and "cut-off" not in w
-            )  # fmt: skip
-    on = [name for name, _ in CLIMATE_CAUSES if name not in _inactive_causes(params)]
+        for hvac_label in hvac_modes:
+            p_hvac = sets[hvac_label]
+            if hvac_label == "on" and precondition:
+                p_hvac = p_hvac.with_values({"hvac.cabin_initial_C": p_hvac.hvac.setpoint_C})
+            for label in ("off", "on"):
+                p = p_hvac if label == "off" else _with_btms(p_hvac, bt)
+                cyc = off_cycle if label == "off" else cycle
+                t0 = ambient
+                if label == "on" and precondition:
+                    t0 = _preconditioned_pack(ambient, bt)
+                result = simulate(cyc, p, t0_C=t0, soc0_pct=drive.get("soc0_pct"), jit=jit)
+                ts = result.timeseries
+                t = ts["time_s"].to_numpy()
+                temp = ts["temperature_C"].to_numpy()
+                s = result.summary
+                row = {
+                    "ambient_C": ambient,
+                    "hvac": hvac_label,
+                    "btms": label,
+                    "range_km": s["range_km"],
+                    "range_basis": s["range_basis"],
+                    "consumption_Wh_per_km": s["consumption_Wh_per_km"],
+                    "energy_kWh": s["energy_kWh"],
+                    "hvac_energy_kWh": s["hvac_energy_kWh"],
+                    "btms_energy_kWh": s["btms_energy_kWh"],
+                    "distance_km": s["distance_km"],
+                    "soc_final_pct": s["soc_final_pct"],
+                    "temperature_min_C": s["temperature_min_C"],
+                    "temperature_max_C": s["temperature_max_C"],
+                    "temperature_final_C": s["temperature_final_C"],
+                    "cabin_final_C": s["cabin_final_C"],
+                    "time_below_low_s": time_where_s(t, temp < low),
+                    "time_above_high_s": time_where_s(t, temp > high),
+                    "trace_miss_s": s.get("trace_miss_s", 0.0),
+                    "regen_limited_s": s.get("regen_limited_s", 0.0),
+                }  # fmt: skip
+                if label == "off" and hvac_label == "off":
+                    row.update(_cause_split(off_cycle, levels, ambient, drive, jit))
+                rows.append(row)
+                suffix = "" if hvac_label == "off" else "-hvac"
+                runs[f"{ambient:g}C-{label}{suffix}"] = result
+                notes.extend(
+                    f"{ambient:g} C, climate control {hvac_label}, BTMS {label}: {w}"
+                    for w in result.warnings if "floor" not in w and "cut-off" not in w
+                )  # fmt: skip
+    on = [name for name, _ in CLIMATE_CAUSES if name not in _inactive_causes(sets["off"])]
+    start = (
+        "cabin and pack pre-conditioned from the grid (cabin at its set point with the climate "
+        "control on, pack in its thermostat band with the BTMS on), otherwise soaked at the "
+        "ambient"
+        if precondition
+        else "cabin and pack soaked at the ambient"
+    )
     notes.insert(
         0,
-        "pack soaked at the ambient; range to the SOC floor "
+        f"{start}; range to the SOC floor "
         f"({params.battery.soc_floor_pct:g} %) or the voltage cut-off; responses to temperature "
         f"and load on in this parameter set: {', '.join(on) if on else 'none'} (range losses "
-        "split in that order, BTMS off)",
+        "split in that order, climate control and BTMS off)",
     )
     return StudyResult("climate", scenario, pd.DataFrame(rows), runs, notes)
+
+
+def _preconditioned_pack(ambient: float, btms: dict) -> float:
+    """The pack temperature a grid pre-conditioning leaves: the ambient brought into the
+    thermostat band (to the heating set point from below, the cooling set point from above)."""
+    heat = btms.get("heating_setpoint_C")
+    cool = btms.get("cooling_setpoint_C")
+    heats = heat is not None and btms.get("heating_power_W", 0.0) > 0
+    cools = cool is not None and btms.get("cooling_power_W", 0.0) > 0
+    if heats and ambient < heat:
+        return float(heat)
+    if cools and ambient > cool:
+        return float(cool)
+    return ambient
 
 
 def _inactive_causes(params: Params) -> set[str]:
@@ -693,21 +765,28 @@ def _climate_figure(plt, study: StudyResult):
     grid = fig.add_gridspec(3, 3)
     axes = np.array([[fig.add_subplot(grid[r, c]) for c in range(3)] for r in range(2)])
     causes_ax = fig.add_subplot(grid[2, :])
-    styles = {"off": dict(color="tab:gray", marker="o", ls="--", label="BTMS off"),
-              "on": dict(color="tab:blue", marker="s", label="BTMS on")}  # fmt: skip
-    for label, style in styles.items():
-        part = tab[tab["btms"] == label]
+    styles = {
+        ("off", "off"): dict(color="tab:gray", marker="o", ls="--", label="climate off, BTMS off"),
+        ("off", "on"): dict(color="tab:blue", marker="s", label="climate off, BTMS on"),
+        ("on", "off"): dict(color="tab:orange", marker="^", ls="--", label="climate on, BTMS off"),
+        ("on", "on"): dict(color="tab:red", marker="D", label="climate on, BTMS on"),
+    }
+    hvac = tab["hvac"] if "hvac" in tab else pd_like_off(tab)
+    for (hvac_label, label), style in styles.items():
+        part = tab[(hvac == hvac_label) & (tab["btms"] == label)]
+        if part.empty:
+            continue
         x = part["ambient_C"]
         axes[0, 0].plot(x, part["range_km"], **style)
         axes[0, 1].plot(x, part["consumption_Wh_per_km"], **style)
-        axes[0, 2].plot(x, part["btms_energy_kWh"], **style)
+        axes[0, 2].plot(x, part["btms_energy_kWh"] + part.get("hvac_energy_kWh", 0.0), **style)
         axes[1, 0].fill_between(x, part["temperature_min_C"], part["temperature_max_C"],
                                 color=style["color"], alpha=0.25)  # fmt: skip
         axes[1, 0].plot(x, part["temperature_max_C"], **style)
         axes[1, 0].plot(x, part["temperature_min_C"], **{**style, "label": None})
         axes[1, 1].plot(x, part["time_above_high_s"] / 3600.0, **style)
         axes[1, 2].plot(x, part["time_below_low_s"] / 3600.0, **style)
-    off = tab[tab["btms"] == "off"]
+    off = tab[(tab["btms"] == "off") & (hvac == "off")]
     if "range_terms_off_km" in off:
         axes[0, 0].plot(off["ambient_C"], off["range_terms_off_km"], color="k", lw=0.8, ls=":",
                         label="BTMS off, responses off (paper)")  # fmt: skip
@@ -733,7 +812,7 @@ def _climate_figure(plt, study: StudyResult):
         causes_ax.legend(fontsize=8, loc="best")
     axes[0, 0].set_ylabel("range [km]")
     axes[0, 1].set_ylabel("consumption [Wh/km]")
-    axes[0, 2].set_ylabel("BTMS electrical energy [kWh]")
+    axes[0, 2].set_ylabel("climate control + BTMS electrical energy [kWh]")
     axes[1, 0].set_ylabel("pack temperature, min to max [C]")
     axes[1, 0].axhline(lim["temperature_high_C"], color="tab:red", lw=0.8, ls=":")
     axes[1, 0].axhline(lim["temperature_low_C"], color="tab:cyan", lw=0.8, ls=":")
@@ -745,6 +824,11 @@ def _climate_figure(plt, study: StudyResult):
         ax.legend(fontsize=8, loc="best")
     fig.suptitle(f"Climate sweep: {study.scenario['description']}")
     return fig
+
+
+def pd_like_off(tab):
+    """A table without an ``hvac`` column (a study of before issue 12): every row "off"."""
+    return np.full(len(tab), "off", dtype=object)
 
 
 def _fast_charge_figure(plt, study: StudyResult):
