@@ -18,11 +18,13 @@ Prints, from the data in place (nothing is copied):
 5. when the package has the powertrain-loss keys of issue 11, the same numbers from
    ``evtherm.simulate`` with the ``nissan-leaf-2013`` preset.
 
-Conventions of the evaluation: row ``j`` holds speed ``V_j`` and the backward-difference
-acceleration ``a_j = (V_j - V_{j-1})/dt``; its power ``F_j V_j`` acts until ``t_{j+1}``
-(README, "Time discretisation"). That scheme adds ``M/2 * sum (V_j - V_{j-1})^2`` of spurious
-kinetic energy per drive (10 Wh/km on UDDS at 1 s, 0.95 Wh/km on HWFET), an O(dt) error that
-vanishes on a finer step; both are printed.
+Conventions of the evaluation: row ``j`` acts until ``t_{j+1}`` (README, "Time
+discretisation"). With the paper's rows (Eq. 15) it holds speed ``V_j`` and the
+backward-difference acceleration ``a_j = (V_j - V_{j-1})/dt``: that scheme adds
+``M/2 * sum (V_j - V_{j-1})^2`` of spurious kinetic energy per drive (10 Wh/km on UDDS at 1 s,
+0.95 Wh/km on HWFET), an O(dt) error that vanishes on a finer step. The interval rows of the
+preset (``vehicle.interval_speed = 1``) take the mean speed and acceleration of
+``[t_j, t_{j+1}]``: the kinetic energy is exact at any step. All three are printed.
 """
 
 from __future__ import annotations
@@ -167,16 +169,23 @@ def refine(t: np.ndarray, v: np.ndarray, step_s: float) -> tuple[np.ndarray, np.
     return tf, np.interp(tf, t, v)
 
 
-def battery_energy(t: np.ndarray, v: np.ndarray, car: dict) -> dict:
+def battery_energy(t: np.ndarray, v_samples: np.ndarray, car: dict, interval: bool) -> dict:
     """Battery (terminal) energy per km of a speed trace, the engine's time convention.
 
     ``F = A [v > 0] + B v + C v^2 + k M a``; wheel power ``P = F v``; battery power
     ``P_b = P + c0 + c1 |P| + c2 P^2 + P_acc`` (efficiencies 1; c0 at every sample, standstill
     included, as in ``evtherm.powertrain.battery_power_W``); row ``j`` acts over
-    ``[t_j, t_{j+1})``.
+    ``[t_j, t_{j+1})``. Row ``j`` takes the sample speed and the backward difference (the
+    paper's rows) or, with ``interval``, the mean speed and the acceleration of
+    ``[t_j, t_{j+1}]`` (``vehicle.interval_speed = 1``).
     """
+    v = v_samples.copy()
     a = np.zeros_like(v)
-    a[1:] = np.diff(v) / np.diff(t)
+    if interval:
+        v[:-1] = 0.5 * (v_samples[:-1] + v_samples[1:])
+        a[:-1] = np.diff(v_samples) / np.diff(t)
+    else:
+        a[1:] = np.diff(v_samples) / np.diff(t)
     moving = v > 0
     force = (
         np.where(moving, car["A_N"], 0.0)
@@ -205,7 +214,7 @@ def battery_energy(t: np.ndarray, v: np.ndarray, car: dict) -> dict:
         "spurious_kinetic_Wh_per_km": 0.5
         * car["k"]
         * car["mass_kg"]
-        * float(np.sum(np.diff(v) ** 2))
+        * float(np.sum(np.diff(v_samples) ** 2))
         / 3600.0
         / km,
     }
@@ -290,18 +299,20 @@ def main(argv: list[str] | None = None) -> int:
     results = {}
     for name, test in (("udds", "UDDS"), ("hwfet", "Highway")):
         t, v = read_cycle(data / "cycles" / f"{name}.csv")
-        coarse = battery_energy(t, v, car)
-        fine = battery_energy(*refine(t, v, FINE_STEP_S), car)
+        coarse = battery_energy(t, v, car, interval=False)
+        fine = battery_energy(*refine(t, v, FINE_STEP_S), car, interval=False)
+        rows = battery_energy(t, v, car, interval=True)
         target = targets[test]["battery_Wh_per_km"]
         results[name] = (coarse["Wh_per_km"], fine["Wh_per_km"])
         print(
-            f"   {name:5s}: 1 s {coarse['Wh_per_km']:.2f} Wh/km "
+            f"   {name:5s}: paper rows 1 s {coarse['Wh_per_km']:.2f} Wh/km "
             f"({100 * (coarse['Wh_per_km'] / target - 1):+.1f} %), "
             f"{FINE_STEP_S:g} s {fine['Wh_per_km']:.2f} Wh/km "
-            f"({100 * (fine['Wh_per_km'] / target - 1):+.1f} %) against {target:.2f}; wheel "
-            f"+{fine['wheel_drive_Wh_per_km']:.1f}/{fine['wheel_brake_Wh_per_km']:.1f} Wh/km; "
-            f"spurious kinetic energy of the 1 s scheme {coarse['spurious_kinetic_Wh_per_km']:.2f}"
-            " Wh/km"
+            f"({100 * (fine['Wh_per_km'] / target - 1):+.1f} %); interval rows 1 s "
+            f"{rows['Wh_per_km']:.2f} Wh/km ({100 * (rows['Wh_per_km'] / target - 1):+.1f} %) "
+            f"against {target:.2f}; wheel +{fine['wheel_drive_Wh_per_km']:.1f}/"
+            f"{fine['wheel_brake_Wh_per_km']:.1f} Wh/km; spurious kinetic energy of the paper "
+            f"rows at 1 s {coarse['spurious_kinetic_Wh_per_km']:.2f} Wh/km"
         )
     print("   charger efficiency for which each test is matched exactly (0.1 s):")
     for name, test in (("udds", "UDDS"), ("hwfet", "Highway")):

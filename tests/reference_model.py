@@ -6,7 +6,9 @@ documented conventions of ``docs/`` (row ``j`` holds the state at ``t_j`` and th
 heat terms computed from it; inputs are held over ``[t_j, t_{j+1})``):
 
 - force: Eq. 9 with signed drag and grade ``alpha = atan(grade)``, rolling resistance only while
-  moving; or the road-load form ``A + B V + C (V+V_w)|V+V_w|``; acceleration Eq. 15;
+  moving; or the road-load form ``A + B V + C (V+V_w)|V+V_w|``; acceleration Eq. 15, or, with
+  ``vehicle.interval_speed`` 1, each row computed at the mean speed and the acceleration of
+  the interval ``[t_j, t_{j+1}]`` it is held over (the last row at its own speed, at rest);
 - current: Eq. 11-13 with the terminal-voltage drop, ``(U_oc - R i)(i - i_0) = P``, solved by
   the textbook quadratic formula and polished by Newton steps (not the package's rationalised
   root); the constant-voltage clip of a CC-CV charge;
@@ -192,9 +194,17 @@ def run(
     charge_Ah = energy_Wh = distance_km = 0.0
     mode = OFF
     status = "complete"
+    interval = p.get("vehicle.interval_speed", 0.0) == 1.0
     for j in range(n):
         soc = soc0 - 100.0 * charge_Ah / cap  # Eq. 21, sign corrected
-        accel = 0.0 if j == 0 else (speed[j] - speed[j - 1]) / (time_s[j] - time_s[j - 1])
+        if not interval:
+            v_row = speed[j]
+            accel = 0.0 if j == 0 else (speed[j] - speed[j - 1]) / (time_s[j] - time_s[j - 1])
+        elif j == n - 1:
+            v_row, accel = speed[j], 0.0
+        else:
+            v_row = (speed[j] + speed[j + 1]) / 2.0
+            accel = (speed[j + 1] - speed[j]) / (time_s[j + 1] - time_s[j])
         # thermostat with hysteresis, evaluated at T_j
         if mode == HEAT and temp >= heat_set + half:
             mode = OFF
@@ -213,13 +223,13 @@ def run(
             else cool_W / p["btms.cop_cooling"] if mode == COOL else 0.0
         )  # fmt: skip
         u_oc = ocv(soc)
-        force = force_N(p, speed[j], accel, grade[j], wind[j])
+        force = force_N(p, v_row, accel, grade[j], wind[j])
         if current_A is not None:
             current = float(current_A[j])
         else:
             drive = force > 0
             eps = p["powertrain.efficiency_drive" if drive else "powertrain.efficiency_regen"]
-            demand = speed[j] * force / eps + aux_power[j] + p_btms
+            demand = v_row * force / eps + aux_power[j] + p_btms
             current, feasible = current_for_demand(u_oc, r_batt, i0, demand)
             if not feasible and on_infeasible == "stop":
                 status = "infeasible"
@@ -258,5 +268,5 @@ def run(
             temp = temp + (tau - eta * temp) * dt  # Eq. 17
         charge_Ah += current * dt / 3600.0  # Eq. 18
         energy_Wh += voltage * current * dt / 3600.0  # Eq. 19
-        distance_km += speed[j] * dt / 1000.0  # Eq. 20
+        distance_km += v_row * dt / 1000.0  # Eq. 20
     return out, status

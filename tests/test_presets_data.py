@@ -120,10 +120,12 @@ def _fine_cycle(name: str, step_s: float = 0.1):
     return Cycle(time_s=tf, speed_mps=np.interp(tf, t, v), name=name)
 
 
-def test_default_leaf_reproduces_its_epa_tests_within_5_percent():
-    """Battery energy per km on UDDS and HWFET (cycles at 0.1 s, 25 C) against the EPA's wall
-    energy of the same car times the charger efficiency 0.86 (FASTSim's chg_eff for the Leaf);
-    highway above city as in the EPA's numbers."""
+@pytest.mark.parametrize("fine", [False, True], ids=["named-cycle-1s", "cycle-at-0.1s"])
+def test_default_leaf_reproduces_its_epa_tests_within_5_percent(fine):
+    """Battery energy per km on UDDS and HWFET (the named 1 s cycles a user runs, and the same
+    cycles at 0.1 s; 25 C) against the EPA's wall energy of the same car times the charger
+    efficiency 0.86 (FASTSim's chg_eff for the Leaf); highway above city as in the EPA's
+    numbers."""
     from evtherm import simulate
 
     rows = _epa_leaf_rows()
@@ -134,7 +136,8 @@ def test_default_leaf_reproduces_its_epa_tests_within_5_percent():
             float(r["RND_ADJ_FE"]) for r in rows if r["Test Procedure Description"].endswith(test)
         ]
         battery_wh_per_km = 0.86 * float(np.mean([33705.0 / m for m in mpge])) / 1.609344
-        res = simulate(_fine_cycle(cycle), params, t0_C=25.0, soc0_pct=90.0, ambient_C=25.0)
+        drive = _fine_cycle(cycle) if fine else cycle
+        res = simulate(drive, params, t0_C=25.0, soc0_pct=90.0, ambient_C=25.0)
         model[cycle] = res.summary["consumption_Wh_per_km"]
         assert model[cycle] == pytest.approx(battery_wh_per_km, rel=0.05), cycle
     assert model["hwfet"] > model["udds"]

@@ -47,7 +47,7 @@ from .engine.layout import FAST_KEYS, STATUS_NAMES, ocv_table, option_codes, pac
 from .engine.layout import pack_vehicle as vehicle_vector
 from .errors import InputError, ParameterError
 from .params import Params, load_params
-from .vehicle import acceleration_backward, pressure_at_elevation_Pa, slope
+from .vehicle import acceleration_backward, pressure_at_elevation_Pa, slope, step_motion
 
 __all__ = [
     "BatchResult",
@@ -97,6 +97,7 @@ class PackedParams:
     ambient_C: np.ndarray  # (N,) thermal.ambient_C
     initial_C: np.ndarray  # (N,) thermal.initial_C, NaN when None
     soc_initial_pct: np.ndarray  # (N,)
+    interval_speed: np.ndarray  # (N,) bool: vehicle.interval_speed (vehicle.step_motion)
 
     def __len__(self) -> int:
         return self.scalars.shape[0]
@@ -114,6 +115,7 @@ class PackedParams:
             self.ambient_C[index].copy(),
             self.initial_C[index].copy(),
             self.soc_initial_pct[index].copy(),
+            self.interval_speed[index].copy(),
         )
 
 
@@ -144,6 +146,7 @@ def pack_params(params_list: Sequence[Params | str]) -> PackedParams:
         np.array([p.thermal.ambient_C for p in plist], dtype=float),
         np.array([math.nan if p.thermal.initial_C is None else p.thermal.initial_C for p in plist]),
         np.array([p.battery.soc_initial_pct for p in plist], dtype=float),
+        np.array([bool(p.vehicle.interval_speed) for p in plist]),
     )
 
 
@@ -166,6 +169,9 @@ class PackedDrives:
     btms_enable: np.ndarray
     has_ambient: np.ndarray  # (M,) bool
     has_current: np.ndarray  # (M,) bool
+    #: row speed and acceleration of the interval convention (vehicle.step_motion)
+    speed_interval: np.ndarray
+    accel_interval: np.ndarray
 
     def __len__(self) -> int:
         return len(self.cycles)
@@ -174,14 +180,16 @@ class PackedDrives:
 def pack_drives(drives: Sequence[Cycle | str]) -> PackedDrives:
     """Concatenate drives (Cycles or :func:`evtherm.load_cycle` specs) for the batch kernel.
 
-    The acceleration is the backward difference of Eq. 15 and the grade enters through the
-    sine and cosine of ``arctan(grade)``, exactly as :func:`evtherm.vehicle.vehicle_force`.
+    The acceleration is the backward difference of Eq. 15 (``speed_interval`` and
+    ``accel_interval`` hold the rows of ``vehicle.interval_speed = 1``,
+    :func:`evtherm.vehicle.step_motion`) and the grade enters through the sine and cosine of
+    ``arctan(grade)``, exactly as :func:`evtherm.vehicle.vehicle_force`.
     """
     cycles = [c if isinstance(c, Cycle) else load_cycle(c) for c in drives]
     if not cycles:
         raise InputError("simulate_batch: expected at least one drive")
     parts: dict[str, list[np.ndarray]] = {
-        k: [] for k in ("t", "v", "a", "s", "c", "w", "p", "amb", "pres", "cur", "btms")
+        k: [] for k in ("t", "v", "a", "s", "c", "w", "p", "amb", "pres", "cur", "btms", "vi", "ai")
     }
     for cyc in cycles:
         n = len(cyc)
@@ -191,6 +199,9 @@ def pack_drives(drives: Sequence[Cycle | str]) -> PackedDrives:
         parts["t"].append(t)
         parts["v"].append(v)
         parts["a"].append(acceleration_backward(t, v))
+        v_interval, a_interval = step_motion(t, v, interval=True)
+        parts["vi"].append(v_interval)
+        parts["ai"].append(a_interval)
         parts["s"].append(sin_g)
         parts["c"].append(cos_g)
         parts["w"].append(cyc.wind_mps if cyc.wind_mps is not None else np.zeros(n))
@@ -221,6 +232,8 @@ def pack_drives(drives: Sequence[Cycle | str]) -> PackedDrives:
         cat["btms"],
         np.array([c.ambient_C is not None for c in cycles]),
         np.array([c.current_A is not None for c in cycles]),
+        cat["vi"],
+        cat["ai"],
     )
 
 
@@ -258,6 +271,8 @@ class BatchResult:
     run_param: np.ndarray
     run_drive: np.ndarray
     raw_summary: np.ndarray = field(repr=False, default=None)
+    #: per run: the parameter set's vehicle.interval_speed (the row speed convention)
+    run_interval: np.ndarray = field(repr=False, default=None)
 
     def __repr__(self) -> str:
         n_params = int(np.unique(self.run_param).size) if len(self.run_param) else 0
@@ -283,10 +298,12 @@ class BatchResult:
         d = int(self.run_drive[run])
         a = self.drives.offsets[d]
         n = int(self.rows[run])
+        interval = self.run_interval is not None and bool(self.run_interval[run])
+        accel = self.drives.accel_interval if interval else self.drives.accel_mps2
         columns = {
             "time_s": self.drives.time_s[a : a + n],
             "speed_mps": self.drives.speed_mps[a : a + n],
-            "accel_mps2": self.drives.accel_mps2[a : a + n],
+            "accel_mps2": accel[a : a + n],
         }
         for name, hist in self.histories.items():
             columns[name] = hist[run, :n]
@@ -402,6 +419,50 @@ def _summary_frame(
 # --------------------------------------------------------------------------------------------
 # Running
 # --------------------------------------------------------------------------------------------
+def _kernel_drives(drives: PackedDrives, packed: PackedParams, run_param, run_drive):
+    """The drive arrays the kernel runs on: each drive in the row speed and acceleration of
+    the convention of the runs' parameter sets (``vehicle.interval_speed``). When both occur,
+    the drives are laid out twice and run ``r`` reads copy ``interval[r]``.
+
+    Returns ``(offsets, kernel_drive, arrays)``, ``arrays`` in the kernel's order from the
+    time to the BTMS enable.
+    """
+    interval = packed.interval_speed[run_param]
+    rest = (
+        drives.sin_grade,
+        drives.cos_grade,
+        drives.wind_mps,
+        drives.power_W,
+        drives.ambient_C,
+        drives.pressure_Pa,
+        drives.current_A,
+        drives.btms_enable,
+    )
+    if not interval.any():
+        return (
+            drives.offsets,
+            run_drive,
+            (drives.time_s, drives.speed_mps, drives.accel_mps2, *rest),
+        )
+    if interval.all():
+        return (
+            drives.offsets,
+            run_drive,
+            (drives.time_s, drives.speed_interval, drives.accel_interval, *rest),
+        )
+    total = drives.offsets[-1]
+    offsets = np.concatenate([drives.offsets[:-1], drives.offsets + total]).astype(np.int64)
+    twice = tuple(np.concatenate([x, x]) for x in rest)
+    arrays = (
+        np.concatenate([drives.time_s, drives.time_s]),
+        np.concatenate([drives.speed_mps, drives.speed_interval]),
+        np.concatenate([drives.accel_mps2, drives.accel_interval]),
+        *twice,
+    )
+    kernel_drive = run_drive + np.where(interval, len(drives), 0).astype(np.int64)
+    return offsets, kernel_drive, arrays
+
+
 def _per_param(name: str, value, n: int) -> np.ndarray:
     """A scalar or per-parameter-set sequence as an array of length n (NaN for None)."""
     if value is None:
@@ -502,21 +563,12 @@ def _run(
         import numba
 
         numba.set_num_threads(int(threads))
+    offsets, kernel_drive, drive_arrays = _kernel_drives(drives, packed, run_param, run_drive)
     arrays = (
-        drives.offsets,
-        drives.time_s,
-        drives.speed_mps,
-        drives.accel_mps2,
-        drives.sin_grade,
-        drives.cos_grade,
-        drives.wind_mps,
-        drives.power_W,
-        drives.ambient_C,
-        drives.pressure_Pa,
-        drives.current_A,
-        drives.btms_enable,
+        offsets,
+        *drive_arrays,
         run_param,
-        run_drive,
+        kernel_drive,
         run_ambient,
         t0,
         soc0,
@@ -533,7 +585,7 @@ def _run(
         raw,
     )
     if layout == "lanes":
-        block_runs, block_drive = lane_blocks(run_drive, n_d)
+        block_runs, block_drive = lane_blocks(kernel_drive, offsets.size - 1)
         engine_compile.kernel("lanes", jit)(block_runs, block_drive, *arrays)
     elif layout == "runs":
         engine_compile.kernel("runs", jit)(*arrays)
@@ -558,7 +610,9 @@ def _run(
     histories = None
     if full:
         histories = {name: out[:, k, :] for name, k in HISTORY_NAMES.items()}
-    return BatchResult(frame, histories, rows, drives, run_param, run_drive, raw)
+    return BatchResult(
+        frame, histories, rows, drives, run_param, run_drive, raw, packed.interval_speed[run_param]
+    )
 
 
 def simulate_batch(
@@ -836,7 +890,7 @@ def run_arrays(
     n = len(cycle)
     time_s = np.ascontiguousarray(cycle.time_s, dtype=float)
     speed = np.ascontiguousarray(cycle.speed_mps, dtype=float)
-    accel = acceleration_backward(time_s, speed)
+    speed_row, accel = step_motion(time_s, speed, bool(params.vehicle.interval_speed))
     if cycle.grade is not None:
         sin_g, cos_g = slope(cycle.grade)
         g_stride = 1
@@ -862,7 +916,7 @@ def run_arrays(
     summary = np.empty(core.N_SUMMARY)
     rows, status, infeasible_row, floor_row = engine_compile.kernel("run")(
         time_s,
-        speed,
+        speed_row,
         accel,
         sin_g,
         cos_g,

@@ -35,6 +35,11 @@ log = logging.getLogger(__name__)
 DEFAULTS: dict[str, tuple[float, str]] = {
     "vehicle.air_density_kg_m3": (1.2, "default: 1.2 kg/m3, the density FASTSim 3.1 uses"),
     "vehicle.gravity_m_s2": (9.81, "default: standard gravity 9.81 m/s2 (FASTSim's value)"),
+    "vehicle.interval_speed": (
+        1.0,
+        "default: on, each step at the mean speed and acceleration of its interval, as FASTSim "
+        "integrates (kinetic energy exact at the cycle's 1 s step)",
+    ),
     "battery.voltage_V": (
         360.0,
         "default: nominal pack voltage 360 V (a FASTSim battery has no voltage; the capacity "
@@ -297,11 +302,13 @@ def fit_motor_losses(
     ``P_wheel/eta_tr`` over ``p_max_W``; with ``efficiency_drive = eta_tr`` the polynomial must
     carry the rest, ``P_wheel/eta_tr * (1/eta_em - 1)``, fitted by least squares on ``points``
     wheel powers evenly spread from 0 to :data:`FIT_POWER_W` (or ``p_max_W`` if lower), the
-    range the standard cycles use, with ``c1, c2 >= 0`` (non-negative least squares) so that
-    the battery power stays positive at every positive wheel power; a table whose efficiency
-    rises with power would bend an unconstrained fit down (``c2 < 0``), and the constrained fit
-    is then linear. There is no no-load term (``c0 = 0``): FASTSim's motor loss is zero at zero
-    power, and evtherm would charge ``c0`` at standstill too.
+    range the standard cycles use, as a loss per watt (``c1 + c2*P`` against the table's
+    ``(1/eta_em - 1)/eta_tr``: the efficiency is what the table holds, and a fit of the loss
+    in watts would be ruled by the top of the range), with ``c1, c2 >= 0`` (non-negative least
+    squares) so that the battery power stays positive at every positive wheel power; a table
+    whose efficiency rises with power would bend an unconstrained fit down (``c2 < 0``), and
+    the constrained fit is then linear. There is no no-load term (``c0 = 0``): FASTSim's
+    motor loss is zero at zero power, and evtherm would charge ``c0`` at standstill too.
     Braking, FASTSim 3.1 returns ``|P_wheel|*eta_tr*eta_em(0)``; ``1/efficiency_regen`` is then
     chosen so that ``P/efficiency_regen + c1*|P| + c2*P^2`` matches it in the least-squares
     sense on the same grid.
@@ -312,11 +319,15 @@ def fit_motor_losses(
     p = np.linspace(0.0, top, points + 1)[1:]
     eta_em = _interp(p / transmission_efficiency / p_max_W, fraction, efficiency, strategy)
     loss = p / transmission_efficiency * (1.0 / eta_em - 1.0)
-    x = p / top  # scaled so that both columns are of order one
+    # the residual is the loss per watt of wheel power (the efficiency the table holds), not
+    # the loss in watts: an absolute fit is ruled by the top of the range, where the cycles
+    # spend little time, and underestimates the losses at the low powers of city driving
+    # (by 3-6 % of the UDDS energy for the four shared files against FASTSim 3.1)
     # c1, c2 >= 0: the loss polynomial must keep the battery power positive at every positive
     # wheel power (the parameter check refuses c2 < 0); where the table's efficiency rises with
     # power, the fit with c2 >= 0 is the linear one
-    (a1, a2), _ = nnls(np.column_stack([x, x**2]), loss / top)
+    x = p / top  # scaled so that c2's column is of order one
+    (a1, a2), _ = nnls(np.column_stack([np.ones_like(x), x]), loss / p)
     c1, c2 = a1, a2 / top
     # braking: P = -p; target battery power -p*eta_tr*eta_em(0); model -p*x + c1*p + c2*p^2
     target = -p * transmission_efficiency * float(efficiency[0])

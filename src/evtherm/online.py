@@ -61,6 +61,13 @@ class OnlineStepper:
     sample ``k``. The values returned for sample ``k`` are therefore row ``k`` of
     :func:`evtherm.simulation` on the same drive, to rounding (the tests check 1e-12).
 
+    With ``vehicle.interval_speed = 1`` (each step from the mean speed and acceleration of
+    its interval, :func:`evtherm.vehicle.step_motion`) the current over ``[t_{k-1}, t_k]``
+    is known only at sample ``k``: the temperature, SOC, charge, energy and distance
+    returned at sample ``k`` are row ``k`` of :func:`evtherm.simulation`, and the current,
+    voltage and flags those of the interval just ended (row ``k - 1``); the first sample
+    returns the current at rest.
+
     Unlike a batch run the stepper never stops: a demand above what the pack can deliver is
     clipped to the maximum-power point and flagged (:attr:`flags`, :attr:`infeasible_steps`),
     and an SOC at or below the floor is flagged.
@@ -86,6 +93,7 @@ class OnlineStepper:
         run_constants(pack_scalars(params), pack_vehicle(params), config, 1, core.C_CONSTANTS)
         config[core.C_USE_MEASURED] = 1.0 if use_measured else 0.0
         config[core.C_INTEGRATOR] = integrator_code
+        config[core.C_INTERVAL] = 1.0 if params.vehicle.interval_speed else 0.0
         self.config = config
         self.ocv_table_V = np.ascontiguousarray(ocv_table(params), dtype=float)
         self.state = np.zeros(core.N_STATE)

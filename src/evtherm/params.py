@@ -79,6 +79,11 @@ class VehicleParams:
     With 0 (the default, the paper) the constant ``air_density_kg_m3`` is used. In the road-load
     form the drag coefficient ``C`` is taken as measured at ``air_density_kg_m3`` and scales with
     ``rho/air_density_kg_m3``.
+
+    ``interval_speed = 1`` computes each step's force and power from the mean speed and the
+    acceleration of the interval the step is held over, so that the inertia power integrates
+    to the kinetic-energy change at any step; 0 (the default, the paper) uses the sample speed
+    and the backward difference of Eq. 15 (:func:`evtherm.vehicle.step_motion`).
     """
 
     mass_kg: float = 1285.0
@@ -93,6 +98,7 @@ class VehicleParams:
     road_load_C_N_per_mps2: float | None = None
     air_density_from_ambient: float = 0.0
     elevation_m: float = 0.0
+    interval_speed: float = 0.0
 
     def validate(self) -> None:
         _positive("vehicle.mass_kg", self.mass_kg)
@@ -115,6 +121,7 @@ class VehicleParams:
             _non_negative("vehicle.road_load_C_N_per_mps2", self.road_load_C_N_per_mps2)
         _flag("vehicle.air_density_from_ambient", self.air_density_from_ambient)
         _within("vehicle.elevation_m", self.elevation_m, -500.0, 9000.0)
+        _flag("vehicle.interval_speed", self.interval_speed)
 
     @property
     def uses_road_load(self) -> bool:
@@ -402,6 +409,8 @@ class Params:
         out: set[str] = set()
         if not v.air_density_from_ambient:
             out |= {"vehicle.air_density_from_ambient", "vehicle.elevation_m"}
+        if not v.interval_speed:
+            out.add("vehicle.interval_speed")
         for key in ("loss_noload_W", "loss_linear", "loss_quadratic_per_W", "accessory_power_W"):
             if getattr(pt, key) == 0.0:
                 out.add(f"powertrain.{key}")

@@ -22,7 +22,7 @@ from .engine.layout import ocv_table, option_codes, pack_scalars, pack_vehicle
 from .errors import InfeasibleError, InputError
 from .params import Params, load_params
 from .thermal import heat_terms_W
-from .vehicle import acceleration_backward, pressure_at_elevation_Pa, slope
+from .vehicle import pressure_at_elevation_Pa, slope, step_motion
 
 TIMESERIES_COLUMNS = [
     "time_s", "speed_mps", "accel_mps2", "force_N", "current_A", "voltage_V", "power_W",
@@ -192,7 +192,8 @@ def simulate(
     if not (math.isfinite(soc0) and 0.0 <= soc0 <= 100.0):
         raise InputError(f"soc0_pct = {soc0_pct!r}: expected a value in [0, 100]")
 
-    accel = acceleration_backward(time_s, speed)
+    # the row speed and acceleration of the parameter set's convention (paper or interval)
+    speed_row, accel = step_motion(time_s, speed, bool(params.vehicle.interval_speed))
     sin_g, cos_g = slope(grade)
     sin_g, cos_g, wind_arr, g_stride = _grade_channels(n, sin_g, cos_g, wind)
     if cycle.aux_power_W is not None:
@@ -220,7 +221,7 @@ def simulate(
     out = np.empty((L.N_OUTPUTS, n))
     summary_vector = np.empty(L.N_SUMMARY)
     rows, status, infeasible_row, floor_row = engine_compile.kernel("run", jit, steps=n)(
-        time_s, speed, accel, sin_g, cos_g, wind_arr, g_stride, extra, extra_stride,
+        time_s, speed_row, accel, sin_g, cos_g, wind_arr, g_stride, extra, extra_stride,
         aux_current, aux_stride, ambient, 1, pressure, pressure_stride, measured, use_measured,
         btms_enable, btms_stride,
         ocv_table(params), scalars, pack_vehicle(params), float(t0_C), soc0,

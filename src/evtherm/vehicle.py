@@ -49,6 +49,60 @@ def acceleration_backward(time_s: ArrayLike, speed_mps: ArrayLike) -> np.ndarray
     return accel
 
 
+def step_motion(
+    time_s: ArrayLike, speed_mps: ArrayLike, interval: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """The speed and acceleration each row of a run is computed with.
+
+    Parameters
+    ----------
+    time_s : array_like
+        Sample times [s], strictly increasing.
+    speed_mps : array_like
+        Vehicle speed at those times [m/s].
+    interval : bool
+        ``vehicle.interval_speed``: False for the paper's convention, True for the interval's.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        Row speed [m/s] and row acceleration [m/s^2].
+
+    Notes
+    -----
+    Row ``j`` of a run is held over ``[t_j, t_{j+1}]`` (zero-order hold).
+
+    - The paper (Eq. 15, ``interval`` False): the sample speed ``V_j`` and the backward
+      difference ``a_j = (V_j - V_{j-1})/(t_j - t_{j-1})``. The inertia power
+      ``k M a_j V_j`` then sums over a drive to the kinetic-energy change plus
+      ``k M/2 * sum (V_j - V_{j-1})^2``: at 1 s steps on UDDS about 10 Wh/km for a 1.6 t car,
+      a bias that vanishes only as the step shrinks.
+    - The interval (``interval`` True): the mean speed ``(V_j + V_{j+1})/2`` and the
+      acceleration ``(V_{j+1} - V_j)/(t_{j+1} - t_j)`` of the interval the row is held over,
+      as chassis-dynamometer and FASTSim-style models integrate. The inertia power integrates
+      exactly to the kinetic-energy change and the distance is the trapezoidal rule (exact
+      for a speed linear between samples). The last row, held over nothing, uses ``V_n`` and
+      zero acceleration.
+
+    Examples
+    --------
+    >>> v, a = step_motion([0, 1, 3], [0, 2, 2], interval=True)
+    >>> v.tolist(), a.tolist()
+    ([1.0, 2.0, 2.0], [2.0, 0.0, 0.0])
+    >>> step_motion([0, 1, 3], [0, 2, 2], interval=False)[1].tolist()
+    [0.0, 2.0, 0.0]
+    """
+    t = np.asarray(time_s, dtype=float)
+    v = np.asarray(speed_mps, dtype=float)
+    if not interval:
+        return v, acceleration_backward(t, v)
+    speed = v.copy()
+    accel = np.zeros_like(v)
+    speed[:-1] = 0.5 * (v[:-1] + v[1:])
+    accel[:-1] = np.diff(v) / np.diff(t)
+    return speed, accel
+
+
 def slope(grade: ArrayLike) -> tuple[np.ndarray | float, np.ndarray | float]:
     """``sin(alpha)`` and ``cos(alpha)`` of the slope angle ``alpha = arctan(grade)``.
 

@@ -39,7 +39,7 @@ REGISTRY: dict[str, tuple[str, str, bool]] = {
 HELPERS: dict[str, tuple[str, ...]] = {
     "evtherm.engine.loop": ("run", "batch_run"),
     "evtherm.engine.lanes": ("lanes_step", "lanes_dispatch", "load_segment", "lanes_block"),
-    "evtherm.engine.online": (),
+    "evtherm.engine.online": ("_advance_state", "_row_into"),
     "evtherm.identify.thermal": ("_dphi",),
 }
 #: What a kernel is called for, in the line printed during a long compile.

@@ -308,14 +308,17 @@ N_SUMMARY = 34
     X_TEMPERATURE, X_SOC, X_CHARGE_AH, X_ENERGY_WH, X_DISTANCE_KM, X_MODE, X_CURRENT,
     X_VOLTAGE, X_OCV, X_TAU, X_ETA, X_SPEED, X_STARTED, X_STATUS, X_INFEASIBLE_COUNT,
     X_ETA_NEG_COUNT, X_STEPS, X_BTMS_ELEC, X_TIME_S, X_R_FACTOR, X_LIMIT,
-) = range(21)  # fmt: skip
-N_STATE = 21
+    X_PREV_AMBIENT, X_PREV_GRADE, X_PREV_WIND, X_PREV_POWER, X_PREV_BTMS, X_PREV_SPEED,
+) = range(27)  # fmt: skip
+N_STATE = 27
 
 #: Layout of the online configuration vector: run constants, then flags.
 C_CONSTANTS = 0
 C_USE_MEASURED = N_CONSTANTS
 C_INTEGRATOR = N_CONSTANTS + 1
-N_CONFIG = N_CONSTANTS + 2
+#: 1.0: vehicle.interval_speed (rows of the interval, :func:`evtherm.vehicle.step_motion`)
+C_INTERVAL = N_CONSTANTS + 2
+N_CONFIG = N_CONSTANTS + 3
 
 
 # --------------------------------------------------------------------------------------------

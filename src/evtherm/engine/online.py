@@ -11,6 +11,7 @@ import math
 from .layout import (
     C_CONSTANTS,
     C_INTEGRATOR,
+    C_INTERVAL,
     C_USE_MEASURED,
     INTEGRATOR_EXACT,
     K_CUTOFF_V,
@@ -31,6 +32,12 @@ from .layout import (
     X_LIMIT,
     X_MODE,
     X_OCV,
+    X_PREV_AMBIENT,
+    X_PREV_BTMS,
+    X_PREV_GRADE,
+    X_PREV_POWER,
+    X_PREV_SPEED,
+    X_PREV_WIND,
     X_R_FACTOR,
     X_SOC,
     X_SPEED,
@@ -89,32 +96,93 @@ def online_step(state, config, ocv_table_V, value, ambient_C, dt_s, grade, wind_
 
     Notes
     -----
-    The first call returns the state at the first sample, as row 0 of a run; call ``k`` first
-    advances the state held since the previous sample over ``dt_s`` (zero-order hold, the same
-    :func:`.step.advance` as the loop) and then computes the row at the new sample
-    (:func:`.step.row`).
+    The first call returns the state at the first sample, as row 0 of a run. In the paper's
+    convention (``vehicle.interval_speed = 0``) call ``k`` first advances the state held since
+    the previous sample over ``dt_s`` (zero-order hold, the same :func:`.step.advance` as the
+    loop) and then computes the row at the new sample (:func:`.step.row`): the values are row
+    ``k`` of a run. In the interval convention the row of the interval ``[t_{k-1}, t_k]``
+    needs sample ``k``'s speed: call ``k`` computes that row from the state and inputs of
+    sample ``k - 1`` (row ``k - 1`` of a run) and advances over it, so the state is that of
+    row ``k`` of a run and the current, voltage and flags are those of the interval just
+    ended (row ``k - 1``); the first call gives the row at rest (no acceleration).
     """
     use_measured = config[C_USE_MEASURED] > 0.0
     exact = int(config[C_INTEGRATOR]) == INTEGRATOR_EXACT
+    interval = config[C_INTERVAL] > 0.0 and not use_measured
     speed = 0.0 if use_measured else value
-    if state[X_STARTED] > 0.0:
+    started = state[X_STARTED] > 0.0
+    if interval and started:
+        # the row of the interval [t_{k-1}, t_k] just ended: the state and inputs of sample
+        # k-1 with the interval's mean speed and acceleration (vehicle.step_motion), then
+        # the step over it
         dt = dt_s
-        eta = state[X_ETA]
-        temperature, charge, energy, soc = advance(
-            state[X_TEMPERATURE], state[X_CHARGE_AH], state[X_ENERGY_WH], state[X_SOC],
-            state[X_TAU], eta, state[X_CURRENT], state[X_VOLTAGE], dt,
-            phi(-eta * dt) if exact else 1.0, config[C_CONSTANTS + K_SOC_PER_AS],
+        previous = state[X_PREV_SPEED]
+        flags = _row_into(
+            state, config, ocv_table_V, 0.5 * (previous + speed), (speed - previous) / dt,
+            value, state[X_PREV_AMBIENT], state[X_PREV_GRADE], state[X_PREV_WIND],
+            state[X_PREV_POWER], state[X_PREV_BTMS], use_measured,
         )  # fmt: skip
-        state[X_TEMPERATURE] = temperature
-        state[X_CHARGE_AH] = charge
-        state[X_ENERGY_WH] = energy
-        state[X_SOC] = soc
-        state[X_DISTANCE_KM] = distance_step(state[X_DISTANCE_KM], state[X_SPEED], dt)
-        state[X_TIME_S] += dt
-        accel = (speed - state[X_SPEED]) / dt
-    else:
-        accel = 0.0
+        _advance_state(state, config, dt, exact, 0.5 * (previous + speed))
+        if state[X_SOC] <= config[C_CONSTANTS + K_SOC_FLOOR]:
+            flags |= FLAG_SOC_FLOOR
+        state[X_STATUS] = flags
+    elif interval:
+        # the first sample: nothing has happened yet; the row at rest in the interval's sense
+        # (the speed of the sample, no acceleration) until the next sample says more. The
+        # thermostat mode is not committed: the first interval's row starts from it again.
+        mode = state[X_MODE]
+        infeasible_count = state[X_INFEASIBLE_COUNT]
+        eta_count = state[X_ETA_NEG_COUNT]
+        flags = _row_into(
+            state, config, ocv_table_V, speed, 0.0, value, ambient_C, grade, wind_mps,
+            power_W, btms_enable, use_measured,
+        )  # fmt: skip
+        state[X_MODE] = mode
+        state[X_INFEASIBLE_COUNT] = infeasible_count
+        state[X_ETA_NEG_COUNT] = eta_count
         state[X_STARTED] = 1.0
+    else:
+        if started:
+            _advance_state(state, config, dt_s, exact, state[X_SPEED])
+            accel = (speed - state[X_SPEED]) / dt_s
+        else:
+            accel = 0.0
+            state[X_STARTED] = 1.0
+        flags = _row_into(
+            state, config, ocv_table_V, speed, accel, value, ambient_C, grade, wind_mps,
+            power_W, btms_enable, use_measured,
+        )  # fmt: skip
+    state[X_SPEED] = speed
+    state[X_PREV_SPEED] = speed
+    state[X_PREV_AMBIENT] = ambient_C
+    state[X_PREV_GRADE] = grade
+    state[X_PREV_WIND] = wind_mps
+    state[X_PREV_POWER] = power_W
+    state[X_PREV_BTMS] = btms_enable
+    state[X_STEPS] += 1.0
+    return flags
+
+
+def _advance_state(state, config, dt, exact, speed):
+    """The step of the held row over ``dt`` (:func:`.step.advance`), distance at ``speed``."""
+    eta = state[X_ETA]
+    temperature, charge, energy, soc = advance(
+        state[X_TEMPERATURE], state[X_CHARGE_AH], state[X_ENERGY_WH], state[X_SOC],
+        state[X_TAU], eta, state[X_CURRENT], state[X_VOLTAGE], dt,
+        phi(-eta * dt) if exact else 1.0, config[C_CONSTANTS + K_SOC_PER_AS],
+    )  # fmt: skip
+    state[X_TEMPERATURE] = temperature
+    state[X_CHARGE_AH] = charge
+    state[X_ENERGY_WH] = energy
+    state[X_SOC] = soc
+    state[X_DISTANCE_KM] = distance_step(state[X_DISTANCE_KM], speed, dt)
+    state[X_TIME_S] += dt
+
+
+def _row_into(state, config, ocv_table_V, speed, accel, value, ambient_C, grade, wind_mps,
+              power_W, btms_enable, use_measured):  # fmt: skip
+    """:func:`.step.row` at the state's temperature and SOC, its results into the state;
+    returns the row's flags."""
     temperature = state[X_TEMPERATURE]
     soc = state[X_SOC]
     alpha = math.atan(grade)
@@ -147,10 +215,8 @@ def online_step(state, config, ocv_table_V, value, ambient_C, dt_s, grade, wind_
     state[X_OCV] = u_oc
     state[X_TAU] = tau
     state[X_ETA] = eta
-    state[X_SPEED] = speed
     state[X_BTMS_ELEC] = btms_elec
     state[X_R_FACTOR] = r_factor
     state[X_LIMIT] = limit
     state[X_STATUS] = flags
-    state[X_STEPS] += 1.0
     return flags
