@@ -78,6 +78,7 @@ def test_leaf_values_come_from_the_file_and_say_so():
         if key.startswith(("vehicle.road_load", "btms.")) or key in {
             "battery.voltage_curve",
             "thermal.initial_C",
+            "hvac.cabin_initial_C",
         }:
             continue
         source = params.sources[key]

@@ -67,6 +67,7 @@ def test_i3_every_trip(i3):
         "heater_power_W",
         "ac_power_W",
         "aux_power_W",
+        "cabin_C",
     }
     for d in drives:
         assert d.format == "bmw-i3-tum"
