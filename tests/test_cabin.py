@@ -11,9 +11,6 @@ The engine's ``cabin_terms`` is held equal to its NumPy twin ``evtherm.cabin.con
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -277,16 +274,16 @@ def test_batch_refuses_a_heat_channel_it_would_not_use():
         ("hvac.cabin_conductance_W_K=0", "hvac.cabin_conductance_W_K"),
     ],
 )
-def test_bad_cabin_parameters_exit_2_naming_the_key(tmp_path, assignment, key):
-    env = {k: v for k, v in os.environ.items() if k != "EVTHERM_CYCLES_DIR"}
-    proc = subprocess.run(
-        [sys.executable, "-m", "evtherm.cli", "simulate", "--duration", "10", "--set",
-         "hvac.enabled=1", "--set", assignment, "--out", str(tmp_path / "out")],
-        capture_output=True, text=True, env=env, timeout=300,
-    )  # fmt: skip
-    assert proc.returncode == 2, proc.stderr
-    assert key in proc.stderr and "Traceback" not in proc.stderr
-    assert not (tmp_path / "out").exists()
+def test_bad_cabin_parameters_exit_2_naming_the_key(tmp_path, capsys, assignment, key):
+    from evtherm.cli import main
+
+    out = tmp_path / "out"
+    code = main(["simulate", "--duration", "10", "--set", "hvac.enabled=1", "--set", assignment,
+                 "--out", str(out)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert key in err and "Traceback" not in err
+    assert not out.exists()
 
 
 # --------------------------------------------------------------------------------------------
