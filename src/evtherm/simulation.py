@@ -295,6 +295,12 @@ def simulate(
     status_name = L.STATUS_NAMES[status]
     status_name = guards.finish_run(frame, status_name, warnings, cycle.name)
     _physics_warnings(summary_vector, time_s, params, warnings)
+    if params.hvac.enabled and cycle.aux_power_W is not None and np.any(cycle.aux_power_W):
+        warnings.append(
+            "hvac_double_count: the drive's aux_power_W channel (a logged heater and A/C?) is "
+            "drawn on top of the modelled climate control (hvac.enabled = 1); evtherm validate "
+            "--hvac model leaves the logged channel out"
+        )
     _limit_warnings(frame, summary_vector, params, warnings)
     if infeasible_row >= 0:
         action = (
