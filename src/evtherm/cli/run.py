@@ -169,6 +169,11 @@ def format_summary(s: dict) -> str:
         f"range        {num('range_km', '.1f', ' km')}   time to empty "
         f"{num('time_to_empty_s', '.0f', ' s')}   ({s.get('range_basis', '')})",
     ]
+    if s.get("cabin_final_C") is not None:
+        lines.append(
+            f"climate      {num('hvac_energy_kWh', '.3f', ' kWh')} from the pack   cabin at the "
+            f"end {num('cabin_final_C', '.2f', ' C')}"
+        )
     for w in s.get("warnings", []):
         lines.append(f"warning: {w}")
     return "\n".join(lines)
