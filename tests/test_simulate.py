@@ -215,3 +215,19 @@ def test_public_simulate_is_the_function_whatever_was_imported_first():
     from evtherm import simulate as public
 
     assert callable(public) and public is evtherm.simulation.simulate
+
+
+def test_a_stop_at_the_floor_is_no_soc_below_0_warning_but_running_past_empty_is():
+    """The stop row lies a fraction of a step below a 0 % floor: that is the stop, not a
+    pack run past empty; with stop_at_floor=False the SOC goes on down and the run says so."""
+    from evtherm import load_params
+
+    params = load_params("nissan-leaf-2013")
+    stopped = simulate("constant:80", params, soc0_pct=5.0)
+    assert stopped.status == "soc-floor"
+    assert stopped.timeseries["soc_pct"].iloc[-1] <= 0.0
+    assert not any(w.startswith("soc_below_0") for w in stopped.warnings), stopped.warnings
+    cycle = Cycle(time_s=np.arange(0.0, 2000.0), speed_mps=np.full(2000, 22.0))
+    past = simulate(cycle, params, soc0_pct=5.0, stop_at_floor=False)
+    below = [w for w in past.warnings if w.startswith("soc_below_0")]
+    assert len(below) == 1 and "rows in all" in below[0]

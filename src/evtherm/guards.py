@@ -289,12 +289,24 @@ def finish_run(
         warnings.append(f"{text}; the run stops before it{hint}")
         status = NUMERICAL_FAILURE
         t = t[:row]
-    soc_warnings(np.asarray(columns["soc_pct"]), t, warnings)
+    soc_warnings(
+        np.asarray(columns["soc_pct"]), t, warnings, stopped_at_floor=status == "soc-floor"
+    )
     return status
 
 
-def soc_warnings(soc: np.ndarray, t: np.ndarray, warnings: list[str]) -> None:
-    """Named warnings for an SOC above 100 % or below 0 % (first time, how many rows)."""
+def soc_warnings(
+    soc: np.ndarray, t: np.ndarray, warnings: list[str], stopped_at_floor: bool = False
+) -> None:
+    """Named warnings for an SOC above 100 % or below 0 % (first time, how many rows).
+
+    A run stopped at an SOC floor of 0 % ends on the first row at or below it, which lies a
+    fraction of one step's charge below 0 %: that last row alone is the stop, not a pack run
+    on past empty, and gives no warning.
+    """
+    if stopped_at_floor and soc.size and soc[-1] < -1e-9 and np.all(soc[:-1] >= -1e-9):
+        soc = soc[:-1]
+        t = t[:-1]
     for name, mask, text in (
         (WARN_SOC_HIGH, soc > 100.0 + 1e-9, "above 100 % (regenerative braking into a full pack"
          " is not limited in this model)"),
