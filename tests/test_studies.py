@@ -57,6 +57,8 @@ def test_climate_without_btms_range_does_not_depend_on_ambient(base):
     off, on = tab[tab["btms"] == "off"], tab[tab["btms"] == "on"]
     assert np.ptp(off["range_km"]) == 0.0 and np.all(off["btms_energy_kWh"] == 0.0)
     assert set(off["range_basis"]) == {"reached"}
+    # a run to empty ends at the floor: the table says 0 %, not the last step's -0.01 %
+    assert np.all(tab["soc_final_pct"] == 0.0)
     # to empty at constant voltage the pack delivers SOC_0*Ah*U, BTMS or not (one step of overshoot)
     np.testing.assert_allclose(tab["energy_kWh"], 0.97 * 56 * 360 / 1000, rtol=2e-4)
     # heating at -20 C and cooling at 45 C cost range; at 25 C the BTMS stays off
