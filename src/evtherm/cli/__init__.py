@@ -62,11 +62,14 @@ def build_parser() -> Parser:
 
 
 def _add_verbosity_options(p) -> None:
-    """``--quiet`` and ``--verbose`` on every command (a command may define its own --quiet)."""
+    """``-q/--quiet`` and ``-v/--verbose`` on every command (a command may define its own
+    ``-q/--quiet``)."""
     if "--quiet" not in p._option_string_actions:
         p.add_argument(
-            "--quiet", action="store_true", help="errors only: no progress, summary or warnings"
-        )
+            "-q", "--quiet", action="store_true",
+            help="errors only: no progress, summary or warnings",
+        )  # fmt: skip
+
     p.add_argument(
         "-v", "--verbose", action="count", default=0,
         help="more detail on stderr: what the library logs (repeat for debug)",

@@ -87,7 +87,9 @@ def add_loader_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--column-map", help="TOML column map for generic CSV files")
     p.add_argument("--resample", type=float, metavar="HZ", help="resample by averaging [Hz]")
-    p.add_argument("--quiet", action="store_true", help="no progress or summary on the terminal")
+    p.add_argument(
+        "-q", "--quiet", action="store_true", help="no progress or summary on the terminal"
+    )
 
 
 def version() -> str:

@@ -53,7 +53,7 @@ def register(subparsers) -> dict[str, Callable]:
         help="runs per chunk and file (default: runs/32, within 100 to 10,000)",
     )
     sw.add_argument("--cycles-dir", help="folder of standard cycle CSVs (or $EVTHERM_CYCLES_DIR)")
-    sw.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    sw.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     return {"sweep": cmd_sweep}
 
 
