@@ -143,8 +143,8 @@ def mean_temperature_over_step(temp, tau, eta, dt):
 COLUMNS = (
     "time_s", "speed_mps", "accel_mps2", "force_N", "current_A", "voltage_V", "power_W",
     "temperature_C", "soc_pct", "charge_Ah", "energy_Wh", "distance_km", "ocv_V", "ambient_C",
-    "heat_ohmic_W", "heat_entropic_W", "heat_to_ambient_W", "heat_btms_W", "btms_power_W",
-    "btms_mode", "eta_per_s",
+    "heat_ohmic_W", "heat_entropic_W", "heat_to_ambient_W", "heat_btms_W", "heat_coolant_W",
+    "btms_power_W", "btms_mode", "eta_per_s",
 )  # fmt: skip
 
 
@@ -247,6 +247,7 @@ def run(
             "ambient_C": ambient[j], "heat_ohmic_W": R * current**2,
             "heat_entropic_W": Ce * current * (temp + KELVIN),
             "heat_to_ambient_W": UA * (temp - ambient[j]) + Q0, "heat_btms_W": q_btms,
+            "heat_coolant_W": -ua_cool * (temp - coolant) if mode == COOL else 0.0,
             "btms_power_W": p_btms, "btms_mode": mode, "eta_per_s": eta,
         }  # fmt: skip
         for k in COLUMNS:

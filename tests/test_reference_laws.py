@@ -22,7 +22,8 @@ KELVIN = 273.0
 
 
 def cooling_flow_W(ts, values):
-    """The coolant loop's conductance flow ``UA_cool (T - T_coolant)`` while cooling (no column)."""
+    """The coolant loop's conductance flow ``UA_cool (T - T_coolant)`` while cooling, from its
+    definition (the ``heat_coolant_W`` column is minus it)."""
     cooling = ts["btms_mode"].to_numpy() == 2
     return np.where(
         cooling,
@@ -81,9 +82,11 @@ def test_heat_terms_sum_to_heat_capacity_times_dT_exact_step(dt_scale):
     to_ambient = ts["heat_to_ambient_W"].to_numpy()
     btms = ts["heat_btms_W"].to_numpy()
     cool = cooling_flow_W(ts, v)
+    np.testing.assert_allclose(ts["heat_coolant_W"], -cool, rtol=1e-12, atol=1e-12)
     assert (ts["btms_mode"] == 2).any() and (ts["btms_mode"] == 1).any()
     dt = np.diff(t)
-    rate = ohmic + entropic - to_ambient + btms - cool  # C dT/dt at T_j
+    # C dT/dt at T_j: the heat columns, summed as the README says
+    rate = ohmic + entropic - to_ambient + btms + ts["heat_coolant_W"].to_numpy()
     eta = (ua_total - ce * i) / c
     np.testing.assert_allclose(ts["eta_per_s"], eta, rtol=1e-12, atol=1e-18)
     tau = (rate + c * eta * temp) / c
@@ -102,8 +105,12 @@ def test_heat_terms_sum_to_heat_capacity_times_dT_euler():
     _, ts = btms_run("euler")
     c = BTMS["thermal.heat_capacity_J_K"]
     rate = (
-        ts["heat_ohmic_W"] + ts["heat_entropic_W"] - ts["heat_to_ambient_W"] + ts["heat_btms_W"]
-    ).to_numpy() - cooling_flow_W(ts, BTMS)
+        ts["heat_ohmic_W"]
+        + ts["heat_entropic_W"]
+        - ts["heat_to_ambient_W"]
+        + ts["heat_btms_W"]
+        + ts["heat_coolant_W"]
+    ).to_numpy()
     d_temp = np.diff(ts["temperature_C"].to_numpy())
     dt = np.diff(ts["time_s"].to_numpy())
     np.testing.assert_allclose(c * d_temp, rate[:-1] * dt, rtol=1e-9, atol=1e-6)

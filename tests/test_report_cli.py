@@ -71,7 +71,8 @@ def test_simulate_report(browser, tmp_path):
         ("Battery power (terminal)", ["power"]),
         ("Temperature", ["pack", "ambient"]),
         ("State of charge", ["SOC"]),
-        ("Heat terms", ["ohmic R i^2", "entropic", "to ambient (+ offset)", "BTMS"]),
+        ("Heat terms", ["ohmic R i^2", "entropic", "to ambient (+ offset)", "BTMS",
+                        "coolant loop"]),
     ])  # fmt: skip
     assert shot.stat().st_size > 10_000
     if os.environ.get("EVTHERM_UPDATE_FIGURES"):  # the screenshot the README shows

@@ -55,6 +55,7 @@ HEAT_TERMS = {
     "heat_entropic_W": "entropic",
     "heat_to_ambient_W": "to ambient (+ offset)",
     "heat_btms_W": "BTMS",
+    "heat_coolant_W": "coolant loop",
 }
 
 

@@ -271,6 +271,13 @@ def simulate(
             th.heat_offset_W,
         ),  # fmt: skip
         "heat_btms_W": out[L.O_BTMS_HEAT],
+        # the coolant loop's conduction while cooling, -UA_cool (T - T_coolant): heat into the
+        # pack like heat_btms_W, so that the heat columns sum to C dT/dt
+        "heat_coolant_W": np.where(
+            out[L.O_MODE] == L.MODE_COOL,
+            -params.btms.cooling_conductance_W_K * (temperature - params.btms.coolant_C),
+            0.0,
+        ),
         "btms_power_W": out[L.O_BTMS_ELEC],
         "btms_mode": out[L.O_MODE].astype(np.int8),
         "eta_per_s": out[L.O_ETA],
