@@ -346,3 +346,70 @@ def test_identification_kernel_against_the_reference_step_by_step():
         expected.append(reference_model.exact_step(expected[-1], tau, eta, t[j] - t[j - 1]))
     assert max(abs((ua - ce * current) / c * 600.0)) > 15
     np.testing.assert_allclose(got, expected, rtol=1e-11, atol=1e-10)
+
+
+def test_identification_kernel_scales_the_ohmic_heat_by_the_arrhenius_factor():
+    """With E_a > 0 the kernel's ohmic heat is R*exp(E_a/R_g*(1/T - 1/T_ref))*i^2 at the
+    model's temperature of the step's left sample, as the engine's row: against a plain-Python
+    loop written from the formula (model notes, "Beyond the paper"), and against simulate."""
+    from evtherm.cycles import Cycle
+    from evtherm.simulation import simulate
+
+    rng = np.random.default_rng(8)
+    n = 2000
+    t = np.arange(n, dtype=float)
+    current = 120.0 * np.abs(np.sin(t / 40.0)) + rng.normal(0, 5, n)
+    ambient = np.full(n, 0.0)
+    ea, t_ref = 30000.0, 25.0
+    params = BASE.with_values({**TRUE_THERMAL, "thermal.heat_capacity_J_K": 30000.0,
+                               "battery.activation_energy_J_mol": ea,
+                               "battery.reference_temperature_C": t_ref})  # fmt: skip
+    d = DriveArrays("a", t, np.zeros(n), np.zeros(n), np.zeros(n), current_A=current,
+                    ambient_C=ambient, temperature_C=np.full(n, 0.0))  # fmt: skip
+    got = simulate_temperature([d], params, initial_C=[0.0])[0]
+    ua, ce, q0, r, c = 12.0, 0.03, 30.0, 0.09, 30000.0
+    expected = [0.0]
+    for j in range(1, n):
+        i, temp = current[j - 1], expected[-1]
+        factor = np.exp(ea / 8.314 * (1.0 / (temp + 273.0) - 1.0 / (t_ref + 273.0)))
+        tau = (r * factor * i * i + ce * 273.0 * i + ua * ambient[j - 1] - q0) / c
+        eta = (ua - ce * i) / c
+        expected.append(reference_model.exact_step(temp, tau, eta, 1.0))
+    expected = np.array(expected)
+    np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-9)
+    # the factor matters here: a cold pack (0 -> ~25 C) heats clearly more than with E_a = 0
+    flat = simulate_temperature([d], params.with_values(
+        {"battery.activation_energy_J_mol": 0.0}), initial_C=[0.0])[0]  # fmt: skip
+    assert expected[-1] - flat[-1] > 1.0
+    cycle = Cycle(t, np.zeros(n), ambient_C=ambient, current_A=current)
+    ref = simulate(cycle, params, t0_C=0.0, drive_from="current",
+                   stop_at_floor=False).timeseries["temperature_C"].to_numpy()  # fmt: skip
+    np.testing.assert_allclose(got, ref, atol=1e-8)
+
+
+def test_temperature_sensitivities_match_finite_differences_with_arrhenius():
+    """The analytic dT/dtheta of the kernel (the factor makes tau depend on the state) against
+    central differences of the temperature, for every kernel parameter and T_0."""
+    from evtherm.identify import thermal as th
+
+    rng = np.random.default_rng(9)
+    n = 3000
+    t = np.arange(n, dtype=float)
+    i = 80 * np.sin(t / 50) + 30 + rng.normal(0, 10, n)
+    arrays = {"t": t, "i": i, "amb": np.full(n, 15.0), "heat": np.zeros(n),
+              "starts": np.array([0, 1500]), "inv_ref": 1 / 298.0}  # fmt: skip
+    theta = np.array([15.0, 0.01, 5.0, 0.1, 2e4, 30000.0])
+    t0 = np.array([10.0, 12.0])
+    _, sens, s0, _ = th._run(arrays, t0, theta, 0.0, True, False)
+    for m in range(theta.size):
+        h = 1e-6 * abs(theta[m])
+        up, down = theta.copy(), theta.copy()
+        up[m] += h
+        down[m] -= h
+        fd = (th._run(arrays, t0, up, 0.0, False, False)[0]
+              - th._run(arrays, t0, down, 0.0, False, False)[0]) / (2 * h)  # fmt: skip
+        assert np.max(np.abs(fd - sens[:, m])) < 1e-5 * np.max(np.abs(fd)), m
+    h = 1e-5
+    fd = (th._run(arrays, t0 + [h, 0], theta, 0.0, False, False)[0]
+          - th._run(arrays, t0 - [h, 0], theta, 0.0, False, False)[0]) / (2 * h)  # fmt: skip
+    np.testing.assert_allclose(s0[:1500], fd[:1500], atol=1e-7)

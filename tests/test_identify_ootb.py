@@ -321,11 +321,21 @@ def test_fit_exits_1_on_an_unphysical_set_unless_allowed(tmp_path, capsys):
     assert "NOT PHYSICAL" in report and "--allow-unphysical" in report
 
 
+def _base_file(tmp_path) -> str:
+    """The model the drives were made with as a parameter file (the fit's base): the default
+    preset has terms (R(T), losses) these drives do not."""
+    from evtherm.params import write_params
+
+    path = tmp_path / "base.toml"
+    write_params(_base().with_values({"battery.capacity_Ah": 60.0}), path)
+    return str(path)
+
+
 def test_fit_cv_writes_held_out_metrics_per_fold_and_overall(tmp_path):
     paths = [_csv(tmp_path / f"d{k}.csv", _frame(1 + (k % 2))) for k in range(4)]
     out = tmp_path / "cv" / "set.toml"
     assert main(["fit", *paths, "--cv", "2", "--quiet", "--no-figures", "--out", str(out),
-                 "--set", "battery.capacity_Ah=60"]) == 0  # fmt: skip
+                 "--params", _base_file(tmp_path)]) == 0  # fmt: skip
     doc = json.loads((out.parent / "metrics.json").read_text())
     assert doc["k"] == 2 and len(doc["folds"]) == 2
     assert doc["folds"][0]["held_out"] == ["d0", "d2"]
@@ -344,7 +354,7 @@ def test_fit_reads_every_file_of_a_folder(tmp_path):
         _csv(data / f"d{k}.csv", _frame(1 + k))
     out = tmp_path / "fit" / "set.toml"
     assert main(["fit", str(data), "--quiet", "--no-figures", "--out", str(out),
-                 "--set", "battery.capacity_Ah=60"]) == 0  # fmt: skip
+                 "--params", _base_file(tmp_path)]) == 0  # fmt: skip
     report = json.loads((out.parent / "set-report.json").read_text())
     assert report["drives"] == ["d0", "d1"]
 

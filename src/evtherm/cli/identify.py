@@ -185,6 +185,10 @@ def cmd_fit(args) -> int:
         raise InputError(f"--cv {args.cv}: expected a number of folds >= 2")
     _check_fit_options(args, free, bounds)
     drives = _load(args, say)
+    if args.cv is not None:  # bad input before any fit runs
+        from ..identify.crossval import folds_by_drive
+
+        folds_by_drive(len(drives), args.cv)
     options = dict(
         free=free, bounds=bounds, thermal_method=args.thermal,
         fit_initial=not args.fixed_initial, use_aux=not args.no_aux,

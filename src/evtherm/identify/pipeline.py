@@ -32,6 +32,7 @@ from .stages import (
     FORCE_KEYS,
     JOINT_KEYS,
     LOG_FLOOR,
+    LOSS_KEYS,
     MASS,
     PAPER_FREE,
     POSITIVE_KEYS,
@@ -42,6 +43,9 @@ from .stages import (
     fit_force,
     fit_thermal_linear,
     fit_vehicle_current,
+    fit_vehicle_losses,
+    loss_candidates,
+    loss_form,
     model_force,
 )
 from .thermal import KERNEL_KEYS, fit_thermal, start_values
@@ -58,7 +62,10 @@ RELATIVE_ERROR_LIMIT = 1.0
 #: Positive parameters for which zero is a physical value (no auxiliary load): driven to their
 #: floor by the data, they are fixed there; any other positive parameter driven to zero is
 #: not resolved and keeps its base value.
-ZERO_ALLOWED = ("powertrain.aux_current_A",)
+ZERO_ALLOWED = (
+    "powertrain.aux_current_A", "powertrain.loss_quadratic_per_W", "powertrain.loss_linear",
+    "powertrain.accessory_power_W", "powertrain.loss_noload_W",
+)
 #: Sample spacing at which the thermal stage compares model and measurement [s].
 THERMAL_OBSERVE_EVERY_S = 1.0
 
@@ -140,7 +147,7 @@ def parse_free(text: str | Sequence[str] | None) -> list[str] | None:
         return None
     items = text.split(",") if isinstance(text, str) else list(text)
     keys = [k.strip() for k in items if k.strip()]
-    allowed = set(JOINT_KEYS) | set(KERNEL_KEYS) | set(BATTERY_KEYS)
+    allowed = set(JOINT_KEYS) | set(KERNEL_KEYS) | set(BATTERY_KEYS) | set(LOSS_KEYS)
     for k in keys:
         split_key(k)  # unknown key: ParameterError with a suggestion
         if k not in allowed:
@@ -155,11 +162,17 @@ def default_free(params: Params) -> list[str]:
     """The default candidate free set for ``params`` (:data:`DEFAULT_FREE`).
 
     ``battery.voltage_V`` is left out when the set has a voltage curve (the constant is then
-    not used by the model).
+    not used by the model). A set whose powertrain is the loss polynomial of issue 11
+    (:func:`~evtherm.identify.stages.loss_form`) has the loss stage's candidates instead of the
+    paper's auxiliary current and efficiencies (:func:`~evtherm.identify.stages.
+    loss_candidates`: the vehicle in its own form, c1, c2 and the constant load).
     """
     keys = list(DEFAULT_FREE)
     if params.battery.voltage_curve is not None:
         keys.remove(VOLTAGE)
+    if loss_form(params):
+        keys = [k for k in keys if k not in (*CURRENT_KEYS, *FORCE_KEYS)]
+        keys = loss_candidates(params) + keys
     return keys
 
 
@@ -216,6 +229,12 @@ def not_identified(
                 "for it: these data do not resolve it"
             )
             return k, why, None
+        if k in LOG_FLOOR and value <= 1.01 * LOG_FLOOR[k]:
+            why = (
+                f"the {stage.stage} fit drives it to zero ({value:.3g}, the floor of its log "
+                "coordinate), a physical value for it: fixed at 0"
+            )
+            return k, why, 0.0
         why = (
             f"its {stage.stage} estimate is held at the bound {value:.4g}: the unconstrained "
             "optimum is not physical, the bound is the closest physical value"
@@ -293,12 +312,22 @@ def _prune(fit, free: list[str], prune: bool, out: Identification, params: Param
     return stage, params
 
 
+#: Channels that are not stage inputs but are carried along in ``DriveArrays.meta``: the A/C
+#: power and coolant temperatures for the actuator masks, the elevation for the air density.
+META_CHANNELS = ("ac_power_W", "elevation_m")
+
+
 def _measured_channels(drive, arrays: DriveArrays) -> DriveArrays:
-    """Carry the A/C power (not a stage channel) along for the actuator masks."""
+    """Carry :data:`META_CHANNELS` along (finite ones only)."""
     frame = getattr(drive, "data", None)
-    if frame is not None and "ac_power_W" in frame.columns:
-        arrays.meta = dict(arrays.meta)
-        arrays.meta["ac_power_W"] = frame["ac_power_W"].to_numpy(dtype=float)
+    if frame is None:
+        return arrays
+    for name in META_CHANNELS:
+        if name in frame.columns:
+            x = frame[name].to_numpy(dtype=float)
+            if np.isfinite(x).all():
+                arrays.meta = dict(arrays.meta)
+                arrays.meta[name] = x
     return arrays
 
 
@@ -421,6 +450,17 @@ def identify(
             current = current.with_values({k: v}, source=_source(stage, k, names))
         out.stages.append(stage)
 
+    losses = loss_form(params) or any(
+        k in free for k in LOSS_KEYS if k not in FORCE_KEYS
+    )
+    loss_free: list[str] = []
+    free_before = list(free)
+    if losses:
+        # with a force channel the force stage keeps the vehicle; the loss stage the rest
+        has_force = any(d.has("force_N") for d in arrays)
+        moved = [k for k in LOSS_KEYS if not (has_force and k in FORCE_KEYS)]
+        loss_free = [k for k in moved if k in free]
+        free = [k for k in free if k not in moved]
     vehicle_free = [k for k in FORCE_KEYS if k in free]
     current_free = [k for k in CURRENT_KEYS if k in free]
     thermal_free = [k for k in KERNEL_KEYS if k in free]
@@ -486,8 +526,30 @@ def identify(
                 )  # fmt: skip
                 if stage is not None:
                     apply(stage, used)
-    elif not vehicle_free and not any(k in free for k in CURRENT_KEYS):
+    elif not vehicle_free and not any(k in free for k in CURRENT_KEYS) and not losses:
         out.skipped.setdefault("current", "no current-model parameter free")
+    if losses and loss_free:
+        if not with_current:
+            out.skipped["vehicle+losses"] = "no drive has a current_A channel"
+        elif loss_free:
+            used = usable("vehicle+losses", with_current, "current_A", "speed_mps")
+            if not used:
+                out.skipped["vehicle+losses"] = (
+                    "no drive has a usable current and speed: "
+                    + "; ".join(f"{n}: {r}" for n, r in out.left_out["vehicle+losses"].items())
+                )
+            else:
+                say(f"stage 1+2/3, vehicle+losses: {', '.join(loss_free)} from {len(used)} "
+                    "drive(s)")  # fmt: skip
+                stage, current = _prune(
+                    lambda f, p: fit_vehicle_losses(used, p, f, bounds, loss=current_loss),
+                    loss_free, prune, out, current,
+                )  # fmt: skip
+                if stage is not None:
+                    apply(stage, used)
+                if not with_force:
+                    out.skipped["force"] = "no force_N channel: vehicle fitted with the loss model"
+    free = free_before
 
     battery_free = [k for k in BATTERY_KEYS if k in free]
     if battery_free:

@@ -49,6 +49,7 @@ ENTROPIC = "thermal.entropic_V_K"
 Q0 = "thermal.heat_offset_W"
 R_THERM = "thermal.resistance_ohm"
 C_THERM = "thermal.heat_capacity_J_K"
+ACTIVATION = "battery.activation_energy_J_mol"
 
 FORCE_KEYS = (MASS, DRAG, ROLLING)
 CURRENT_KEYS = (AUX, EFF_DRIVE, EFF_REGEN)
@@ -70,6 +71,7 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
     Q0: (-np.inf, np.inf),
     R_THERM: (0.0, np.inf),
     C_THERM: (1.0e3, np.inf),
+    ACTIVATION: (0.0, 1.0e5),
 }
 
 
@@ -97,12 +99,16 @@ START_IF_ZERO = {DRAG: 0.3, ROLLING: 0.008, AUX: 1.0, UA: 10.0, R_THERM: 0.05}
 
 
 def fit_coordinates(
-    keys: Sequence[str], start: Sequence[float], lo: np.ndarray, hi: np.ndarray
+    keys: Sequence[str],
+    start: Sequence[float],
+    lo: np.ndarray,
+    hi: np.ndarray,
+    positive: Sequence[str] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Start, bounds and log flags of the coordinates a nonlinear stage fits.
 
-    A key of :data:`POSITIVE_KEYS` whose lower bound is >= 0 is fitted as its logarithm,
-    bounded below by ``log(max(lower, LOG_FLOOR))``; any other key as itself.
+    A key of ``positive`` (default :data:`POSITIVE_KEYS`) whose lower bound is >= 0 is fitted
+    as its logarithm, bounded below by ``log(max(lower, LOG_FLOOR))``; any other key as itself.
 
     Returns
     -------
@@ -110,7 +116,8 @@ def fit_coordinates(
         In fit coordinates.
     is_log : numpy.ndarray of bool
     """
-    is_log = np.array([k in POSITIVE_KEYS and lo[j] >= 0 for j, k in enumerate(keys)], dtype=bool)
+    positive = POSITIVE_KEYS if positive is None else positive
+    is_log = np.array([k in positive and lo[j] >= 0 for j, k in enumerate(keys)], dtype=bool)
     x0, xlo, xhi = [], [], []
     for j, k in enumerate(keys):
         v = float(start[j])
@@ -947,3 +954,271 @@ def fit_battery(
     fixed = {k: params.get(k) for k in BATTERY_KEYS if k not in free}
     return StageResult("battery", values, stderr, interval, corr, names, fixed, metrics, warns,
                        {}, series)  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------------
+# Joint vehicle + powertrain losses from electrical power (the issue 11 terms)
+
+LOSS_C0 = "powertrain.loss_noload_W"
+LOSS_C1 = "powertrain.loss_linear"
+LOSS_C2 = "powertrain.loss_quadratic_per_W"
+ACCESSORY = "powertrain.accessory_power_W"
+LOAD_A = "vehicle.road_load_A_N"
+LOAD_B = "vehicle.road_load_B_N_per_mps"
+LOAD_C = "vehicle.road_load_C_N_per_mps2"
+#: What the vehicle+losses stage can free: the vehicle (physical or road-load form), the loss
+#: polynomial and the accessory load (c0 and the accessories are one constant at every sample:
+#: only one of them is a candidate, see :func:`loss_candidates`).
+LOSS_KEYS = (MASS, DRAG, ROLLING, LOAD_A, LOAD_B, LOAD_C, LOSS_C0, LOSS_C1, LOSS_C2, ACCESSORY)
+#: Bounds and log floors of the loss stage's parameters (added to the defaults).
+DEFAULT_BOUNDS.update({
+    LOAD_A: (0.0, 5000.0), LOAD_B: (-200.0, 200.0), LOAD_C: (0.0, 20.0),
+    LOSS_C0: (0.0, 2.0e4), LOSS_C1: (0.0, 1.0), LOSS_C2: (0.0, 1.0e-3), ACCESSORY: (0.0, 2.0e4),
+})  # fmt: skip
+LOG_FLOOR.update({LOAD_A: 1e-2, LOAD_C: 1e-5, LOSS_C0: 1e-2, LOSS_C1: 1e-5, LOSS_C2: 1e-12,
+                  ACCESSORY: 1e-2})  # fmt: skip
+START_IF_ZERO.update({LOAD_A: 100.0, LOAD_C: 0.4, LOSS_C0: 300.0, LOSS_C1: 0.05, LOSS_C2: 1e-7,
+                      ACCESSORY: 300.0})  # fmt: skip
+#: Positive quantities of the loss stage (fitted as logarithms): B may be negative.
+LOSS_POSITIVE = (MASS, DRAG, ROLLING, LOAD_A, LOAD_C, LOSS_C0, LOSS_C1, LOSS_C2, ACCESSORY)
+
+
+def loss_form(params: Params) -> bool:
+    """True when ``params`` describes its powertrain by the loss polynomial of issue 11.
+
+    That is: a no-load loss, a linear or quadratic loss or an accessory load is set (the paper's
+    constant efficiencies alone otherwise). The identification then fits the losses, not the
+    efficiencies (:func:`fit_vehicle_losses`).
+    """
+    pt = params.powertrain
+    return any(
+        v != 0.0
+        for v in (pt.loss_noload_W, pt.loss_linear, pt.loss_quadratic_per_W, pt.accessory_power_W)
+    )
+
+
+def loss_candidates(params: Params) -> list[str]:
+    """The default free keys of the vehicle+losses stage for ``params``.
+
+    The vehicle's form decides its keys (``C_D`` and ``mu``, or the coast-down ``A``, ``B``,
+    ``C``); the mass, the linear and quadratic losses and one constant: the accessory load
+    when it is set or the no-load loss is not, else the no-load loss (both act at every
+    sample, so only their sum is identified).
+    """
+    veh, pt = params.vehicle, params.powertrain
+    keys = [MASS] + ([LOAD_A, LOAD_B, LOAD_C] if veh.uses_road_load else [DRAG, ROLLING])
+    keys += [LOSS_C1, LOSS_C2]
+    keys.append(ACCESSORY if pt.accessory_power_W != 0.0 or pt.loss_noload_W == 0.0 else LOSS_C0)
+    return keys
+
+
+def _air_density(drives: Sequence[DriveArrays], params: Params) -> np.ndarray | None:
+    """The air density of every sample as the engine takes it, or None for the constant."""
+    from ..vehicle import drive_air_density_kg_m3
+
+    veh = params.vehicle
+    if not veh.air_density_from_ambient:
+        return None
+    parts = []
+    for d, amb in zip(drives, ambient_series(drives, params), strict=True):
+        elevation = d.meta.get("elevation_m") if d.meta else None
+        if elevation is not None and len(elevation) != len(d):
+            elevation = None
+        parts.append(np.asarray(drive_air_density_kg_m3(veh, amb, elevation), dtype=float))
+    return np.concatenate(parts)
+
+
+def loss_model(drives: Sequence[DriveArrays], params: Params):
+    """Pieces of the battery power of the vehicle+losses model, for fitting and checking.
+
+    Returns a dict with the speed ``v``, the measured voltage ``u`` (``battery.voltage_V``
+    where not measured), the auxiliary power ``aux`` and the force regressors: ``x_mass`` (the
+    coefficient of ``M``: ``k a + g sin``), ``x_rolling`` (``g cos`` while moving, the
+    coefficient of ``M mu``), ``x_drag`` (``A_f rho V|V|/2``, the coefficient of ``C_D``),
+    ``x_a`` (1 while moving), ``x_b`` (``V``), ``x_c`` (``V|V| rho/rho_ref``).
+    """
+    veh = params.vehicle
+    a, _ = concat(drives, "accel_mps2")
+    v, _ = concat(drives, "speed_mps")
+    grade, _ = concat(drives, "grade")
+    alpha = np.arctan(grade)
+    rho = _air_density(drives, params)
+    rho_arr = np.full_like(v, veh.air_density_kg_m3) if rho is None else rho
+    moving = v > 0
+    return {
+        "v": v,
+        "u": _voltage(drives, params),
+        "aux": _aux_power(drives),
+        "rho": rho,
+        "x_mass": veh.rotating_mass_factor * a + veh.gravity_m_s2 * np.sin(alpha),
+        "x_rolling": np.where(moving, veh.gravity_m_s2 * np.cos(alpha), 0.0),
+        "x_drag": 0.5 * veh.frontal_area_m2 * rho_arr * v * np.abs(v),
+        "x_a": np.where(moving, 1.0, 0.0),
+        "x_b": v,
+        "x_c": v * np.abs(v) * (rho_arr / veh.air_density_kg_m3),
+    }
+
+
+def model_power_current(drives: Sequence[DriveArrays], params: Params) -> np.ndarray:
+    """Current of the full model with the measured voltage: ``i_0 + P_batt/U`` [A].
+
+    ``P_batt`` is the package's own NumPy twin of the engine's power
+    (:func:`evtherm.vehicle.vehicle_force`, :func:`evtherm.powertrain.battery_power_W`) plus the
+    accessory load and the measured auxiliary power: the reference the stage's fast model is
+    checked against in the tests.
+    """
+    from ..powertrain import battery_power_W
+    from ..vehicle import vehicle_force
+
+    pieces = loss_model(drives, params)
+    a, _ = concat(drives, "accel_mps2")
+    grade, _ = concat(drives, "grade")
+    force = vehicle_force(params.vehicle, pieces["v"], a, grade, 0.0, pieces["rho"])
+    pt = params.powertrain
+    power = battery_power_W(force, pieces["v"], pt.efficiency_drive, pt.efficiency_regen,
+                            pt.loss_noload_W, pt.loss_linear, pt.loss_quadratic_per_W)  # fmt: skip
+    power = power + pt.accessory_power_W + pieces["aux"]
+    return pt.aux_current_A + power / pieces["u"]
+
+
+def fit_vehicle_losses(
+    drives: Sequence[DriveArrays],
+    params: Params,
+    free: Sequence[str] | None = None,
+    bounds: dict | None = None,
+    max_nfev: int = 200,
+    loss: str = "linear",
+    f_scale_A: float = 1.0,
+) -> StageResult:
+    """Vehicle and powertrain losses together from measured current, voltage, speed and grade.
+
+    Parameters
+    ----------
+    drives : sequence of DriveArrays
+        Drives with ``current_A`` (and ``voltage_V``, ``grade``, ``aux_power_W``, ambient
+        when measured).
+    params : Params
+        Base set (start values and imposed parameters); its vehicle's form (physical or
+        road-load) decides which vehicle keys exist.
+    free : sequence of str, optional
+        Free keys among :data:`LOSS_KEYS` (default :func:`loss_candidates`).
+    bounds : dict, optional
+        ``{key: (lower, upper)}``.
+    max_nfev, loss, f_scale_A : optional
+        As in :func:`fit_vehicle_current`.
+
+    Returns
+    -------
+    StageResult
+        Stage ``"vehicle+losses"``, fitted to the current [A].
+
+    Notes
+    -----
+    ``i = i_0 + (P_w/eps + c0 + c1|P_w| + c2 P_w^2 + P_acc + P_aux)/U``, ``P_w = F V`` with
+    ``F`` of the base set's form (Eq. 9 with the engine's air density, or the coast-down
+    ``A + B V + C V|V| + k M a + M g sin``): the engine's battery power (issue 11 contract)
+    with the measured voltage. Unlike the constant efficiencies, the loss polynomial
+    separates the scale of the road load from the losses (driving costs ``(1 + c1) P_w``,
+    braking returns ``(1 - c1)|P_w|``), so the mass is a candidate here.
+    """
+    require(drives, ["current_A"], "vehicle+losses")
+    road = params.vehicle.uses_road_load
+    allowed = [k for k in LOSS_KEYS if (k not in (DRAG, ROLLING) if road
+                                        else k not in (LOAD_A, LOAD_B, LOAD_C))]  # fmt: skip
+    free = [k for k in allowed if k in (loss_candidates(params) if free is None else free)]
+    if not free:
+        raise InputError("vehicle+losses stage: no free parameter")
+    current, segments = concat(drives, "current_A")
+    pieces = loss_model(drives, params)
+    v, u, aux = pieces["v"], pieces["u"], pieces["aux"]
+    pt = params.powertrain
+    base = {k: (params.get(k) if params.get(k) is not None else 0.0) for k in allowed}
+    inv_d, inv_r = 1.0 / pt.efficiency_drive, 1.0 / pt.efficiency_regen
+    lo, hi = bounds_for(free, bounds)
+    start = [base[k] for k in free]
+    x0, xlo, xhi, is_log = fit_coordinates(free, start, lo, hi, positive=LOSS_POSITIVE)
+    scale = np.where(is_log, 1.0, np.maximum(np.abs(x0), 1e-3))
+
+    def unpack(x):
+        p = dict(base)
+        p.update(zip(free, from_fit_coordinates(x, is_log), strict=True))
+        return p
+
+    def force_of(p):
+        f = p[MASS] * pieces["x_mass"]
+        if road:
+            f = f + p[LOAD_A] * pieces["x_a"] + p[LOAD_B] * pieces["x_b"] + p[LOAD_C] * pieces["x_c"]
+        else:
+            f = f + p[MASS] * p[ROLLING] * pieces["x_rolling"] + p[DRAG] * pieces["x_drag"]
+        return f
+
+    def model(x):
+        p = unpack(x)
+        force = force_of(p)
+        wheel = force * v
+        power = (np.where(force > 0, inv_d, inv_r) * wheel + p[LOSS_C0] + p[LOSS_C1]
+                 * np.abs(wheel) + p[LOSS_C2] * wheel * wheel + p[ACCESSORY] + aux)  # fmt: skip
+        return p, force, wheel, pt.aux_current_A + power / u
+
+    def residual(x):
+        return model(x)[-1] - current
+
+    def jacobian(x):
+        p, force, wheel, _ = model(x)
+        # d i / d P_w, times V for d i / d F
+        d_wheel = (np.where(force > 0, inv_d, inv_r) + p[LOSS_C1] * np.sign(wheel)
+                   + 2.0 * p[LOSS_C2] * wheel) / u  # fmt: skip
+        d_force = d_wheel * v
+        cols = []
+        for j, k in enumerate(free):
+            if k == MASS:
+                dfm = pieces["x_mass"] if road else pieces["x_mass"] + p[ROLLING] * pieces["x_rolling"]
+                col = d_force * dfm
+            elif k == ROLLING:
+                col = d_force * p[MASS] * pieces["x_rolling"]
+            elif k == DRAG:
+                col = d_force * pieces["x_drag"]
+            elif k == LOAD_A:
+                col = d_force * pieces["x_a"]
+            elif k == LOAD_B:
+                col = d_force * pieces["x_b"]
+            elif k == LOAD_C:
+                col = d_force * pieces["x_c"]
+            elif k == LOSS_C1:
+                col = np.abs(wheel) / u
+            elif k == LOSS_C2:
+                col = wheel * wheel / u
+            else:  # c0, accessories
+                col = 1.0 / u
+            cols.append(col * p[k] if is_log[j] else col)
+        return np.column_stack(cols)
+
+    res = optimize.least_squares(
+        residual, x0, jac=jacobian, bounds=(xlo, xhi), x_scale=scale, method="trf",
+        max_nfev=max_nfev, loss=loss, f_scale=f_scale_A,
+    )  # fmt: skip
+    J = jacobian(res.x)
+    resid = res.fun
+    cov, info = covariance(J, resid, segments)
+    stderr, interval, corr = summarise_uncertainty(free, res.x, cov, info["dof"], is_log)
+    warns = identifiability_warnings(free, corr, info["rank"], "vehicle+losses")
+    at_bound = [k for k, x, a, b in zip(free, res.x, xlo, xhi, strict=True)
+                if np.isclose(x, a, rtol=1e-6, atol=1e-9) or np.isclose(x, b, rtol=1e-6,
+                                                                     atol=1e-9)]  # fmt: skip
+    warns += [f"vehicle+losses: {k} is held at a bound" for k in at_bound]
+    if not res.success:
+        warns.append(f"vehicle+losses: did not converge ({res.message})")
+    values = from_fit_coordinates(res.x, is_log)
+    model_i = current + resid
+    metrics = channel_metrics(current, model_i) | {"channel": "current_A", "unit": "A"}
+    metrics["per_drive"] = _per_drive(segments, drives, current, model_i)
+    metrics.update({k: info[k] for k in ("autocorrelation_factor", "condition")})
+    fixed = {k: base[k] for k in allowed if k not in free}
+    return StageResult(
+        "vehicle+losses", {k: float(x) for k, x in zip(free, values, strict=True)}, stderr,
+        interval, corr, free, fixed, metrics, warns,
+        {"iterations": int(res.nfev), "converged": bool(res.success), "message": res.message,
+         "loss": loss, "log_coordinates": [k for k, f in zip(free, is_log, strict=True) if f],
+         "at_bound": at_bound},
+        _series(drives, segments, current, model_i),
+    )  # fmt: skip

@@ -22,9 +22,10 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from scipy import optimize
 
+from ..constants import GAS_CONSTANT_J_MOL_K as GAS_CONSTANT
 from ..constants import KELVIN_OFFSET
 from ..engine import compile as engine_compile
-from ..engine.step import heat_coefficients, phi, temperature_step
+from ..engine.step import heat_coefficients, phi, resistance_factor, temperature_step
 from ..errors import InputError
 from ..params import Params
 from .data import DriveArrays, concat, require
@@ -36,6 +37,7 @@ from .estimates import (
     summarise_uncertainty,
 )
 from .stages import (
+    ACTIVATION,
     C_THERM,
     ENTROPIC,
     Q0,
@@ -50,8 +52,9 @@ from .stages import (
     observation_rows,
 )
 
-#: Order of the thermal parameters in the kernel.
-KERNEL_KEYS = (UA, ENTROPIC, Q0, R_THERM, C_THERM)
+#: Order of the thermal parameters in the kernel (the activation energy of R(T) last: the
+#: factor is shared with the battery resistance, issue 11).
+KERNEL_KEYS = (UA, ENTROPIC, Q0, R_THERM, C_THERM, ACTIVATION)
 #: Fraction of samples with eta < 0 above which the fit warns.
 ETA_NEGATIVE_FRACTION = 0.01
 #: Name of the optional gain on a heating-power channel (heat into the pack = gain * power).
@@ -74,6 +77,7 @@ def temperature_kernel(
     initial_C: np.ndarray,
     theta: np.ndarray,
     heat_gain: float,
+    inv_reference_K: float,
     temperature: np.ndarray,
     sens: np.ndarray,
     sens_t0: np.ndarray,
@@ -82,25 +86,30 @@ def temperature_kernel(
 ) -> None:
     """Temperature by the exact step (Eq. 16) over concatenated drives, with sensitivities.
 
-    ``theta = (UA, C_entrop, Q_0, R, C_therm)``; drive ``k`` starts at row ``starts[k]`` at
-    ``initial_C[k]``. Writes ``temperature[j]``, ``sens[j, m] = dT_j/dtheta_m``,
-    ``sens_t0[j] = dT_j/dT_0`` (of the row's own drive) and ``sens_gain[j] = dT_j/d gain``.
-    The heat coefficients, phi and the step are the engine's (:mod:`evtherm.engine.step`);
-    only the sensitivity recursion is written here.
+    ``theta = (UA, C_entrop, Q_0, R, C_therm, E_a)``; drive ``k`` starts at row ``starts[k]``
+    at ``initial_C[k]``. The ohmic heat is ``R*f(T)*i^2`` with the engine's Arrhenius factor
+    ``f(T) = exp(E_a/R_g*(1/T - 1/T_ref))`` at the row's (model) temperature
+    (:func:`evtherm.engine.step.resistance_factor`; exactly 1 when ``E_a = 0``), as in the
+    engine's row. Writes ``temperature[j]``, ``sens[j, m] = dT_j/dtheta_m``, ``sens_t0[j] =
+    dT_j/dT_0`` (of the row's own drive) and ``sens_gain[j] = dT_j/d gain``. The heat
+    coefficients, the factor, phi and the step are the engine's (:mod:`evtherm.engine.step`);
+    only the sensitivity recursion is written here (the factor makes ``tau`` depend on the
+    state, so ``dT_j/dT_{j-1} = exp(-eta dt) + dt*phi*d tau/dT``).
     """
     n = time_s.shape[0]
     ua, ce, q0, r, c = theta[0], theta[1], theta[2], theta[3], theta[4]
+    ea_over_rg = theta[5] / GAS_CONSTANT
     entropic_offset = ce * KELVIN_OFFSET
     inv_c = 1.0 / c
     k = 0
     n_drives = starts.shape[0]
-    s = np.zeros(5)
+    s = np.zeros(6)
     s_t0 = 1.0
     s_g = 0.0
     for j in range(n):
         if k < n_drives and j == starts[k]:
             temperature[j] = initial_C[k]
-            for m in range(5):
+            for m in range(6):
                 s[m] = 0.0
             s_t0 = 1.0
             s_g = 0.0
@@ -109,9 +118,10 @@ def temperature_kernel(
             jp = j - 1
             tp = temperature[jp]
             i = current_A[jp]
+            factor = resistance_factor(tp, ea_over_rg, inv_reference_K)
             tau, eta = heat_coefficients(
-                i, ua, ua * ambient_C[jp], heat_gain * heat_W[jp], r, ce, entropic_offset, q0,
-                inv_c,
+                i, ua, ua * ambient_C[jp], heat_gain * heat_W[jp], r * factor, ce,
+                entropic_offset, q0, inv_c,
             )  # fmt: skip
             dt = time_s[j] - time_s[jp]
             x = -eta * dt
@@ -121,24 +131,30 @@ def temperature_kernel(
                 e = math.exp(x)
                 a_tau = dt * ph
                 a_eta = -dt * tp * e - tau * dt * dt * _dphi(x)
+                kelvin = tp + KELVIN_OFFSET
+                ohmic = r * factor * i * i / c
+                # the state's own pull through the factor: d tau / dT_{j-1}
+                carry = e + a_tau * (-ohmic * ea_over_rg / (kelvin * kelvin))
                 # d tau / d theta and d eta / d theta
                 dtau0 = ambient_C[jp] / c
                 deta0 = 1.0 / c
                 dtau1 = KELVIN_OFFSET * i / c
                 deta1 = -i / c
                 dtau2 = -1.0 / c
-                dtau3 = i * i / c
+                dtau3 = factor * i * i / c
                 dtau4 = -tau / c
                 deta4 = -eta / c
-                s[0] = e * s[0] + a_tau * dtau0 + a_eta * deta0
-                s[1] = e * s[1] + a_tau * dtau1 + a_eta * deta1
-                s[2] = e * s[2] + a_tau * dtau2
-                s[3] = e * s[3] + a_tau * dtau3
-                s[4] = e * s[4] + a_tau * dtau4 + a_eta * deta4
-                s_t0 = e * s_t0
-                s_g = e * s_g + a_tau * heat_W[jp] / c
+                dtau5 = ohmic * (1.0 / kelvin - inv_reference_K) / GAS_CONSTANT
+                s[0] = carry * s[0] + a_tau * dtau0 + a_eta * deta0
+                s[1] = carry * s[1] + a_tau * dtau1 + a_eta * deta1
+                s[2] = carry * s[2] + a_tau * dtau2
+                s[3] = carry * s[3] + a_tau * dtau3
+                s[4] = carry * s[4] + a_tau * dtau4 + a_eta * deta4
+                s[5] = carry * s[5] + a_tau * dtau5
+                s_t0 = carry * s_t0
+                s_g = carry * s_g + a_tau * heat_W[jp] / c
         if with_sensitivity:
-            for m in range(5):
+            for m in range(6):
                 sens[j, m] = s[m]
             sens_t0[j] = s_t0
             sens_gain[j] = s_g
@@ -187,9 +203,7 @@ def simulate_temperature(
     arrays = _stack(drives, params, current, heat_W)
     if initial_C is None:
         initial_C = [float(d.temperature_C[0]) for d in drives]
-    th = params.thermal
-    theta = np.array([th.conductance_W_K, th.entropic_V_K, th.heat_offset_W,
-                      th.resistance_ohm, th.heat_capacity_J_K])  # fmt: skip
+    theta = np.array([params.get(k) for k in KERNEL_KEYS], dtype=float)
     out = _run(arrays, np.asarray(initial_C, dtype=float), theta, heat_gain, False, jit)[0]
     return [out[s] for s in arrays["segments"]]
 
@@ -200,7 +214,9 @@ def _stack(drives, params, current, heat_W) -> dict:
     amb = np.concatenate(ambient_series(drives, params))
     heat = np.concatenate(heat_W) if heat_W is not None else np.zeros_like(t)
     starts = np.array([s.start for s in segments], dtype=np.int64)
+    inv_ref = 1.0 / (params.battery.reference_temperature_C + KELVIN_OFFSET)
     return {
+        "inv_ref": float(inv_ref),
         "t": np.ascontiguousarray(t), "i": np.ascontiguousarray(i, dtype=float),
         "amb": np.ascontiguousarray(amb), "heat": np.ascontiguousarray(heat, dtype=float),
         "starts": starts, "segments": segments,
@@ -210,13 +226,14 @@ def _stack(drives, params, current, heat_W) -> dict:
 def _run(arrays, initial, theta, gain, with_sens, jit=True):
     n = arrays["t"].size
     temp = np.empty(n)
-    sens = np.empty((n, 5)) if with_sens else np.empty((1, 5))
+    m = len(KERNEL_KEYS)
+    sens = np.empty((n, m)) if with_sens else np.empty((1, m))
     s0 = np.empty(n) if with_sens else np.empty(1)
     sg = np.empty(n) if with_sens else np.empty(1)
     get_kernel(jit)(
         arrays["t"], arrays["i"], arrays["amb"], arrays["heat"], arrays["starts"],
         np.ascontiguousarray(initial, dtype=float), np.ascontiguousarray(theta, dtype=float),
-        float(gain), temp, sens, s0, sg, with_sens,
+        float(gain), arrays["inv_ref"], temp, sens, s0, sg, with_sens,
     )  # fmt: skip
     return temp, sens, s0, sg
 
@@ -296,9 +313,7 @@ def fit_thermal(
     free = [k for k in KERNEL_KEYS if k in free]
     if not free and not fit_initial and not fit_heat_gain:
         raise InputError("thermal stage: nothing to fit")
-    th = params.thermal
-    base = {UA: th.conductance_W_K, ENTROPIC: th.entropic_V_K, Q0: th.heat_offset_W,
-            R_THERM: th.resistance_ohm, C_THERM: th.heat_capacity_J_K}  # fmt: skip
+    base = {k: float(params.get(k)) for k in KERNEL_KEYS}
     init = dict(base)
     if start:
         init.update(start)
