@@ -63,8 +63,11 @@ RELATIVE_ERROR_LIMIT = 1.0
 #: floor by the data, they are fixed there; any other positive parameter driven to zero is
 #: not resolved and keeps its base value.
 ZERO_ALLOWED = (
-    "powertrain.aux_current_A", "powertrain.loss_quadratic_per_W", "powertrain.loss_linear",
-    "powertrain.accessory_power_W", "powertrain.loss_noload_W",
+    "powertrain.aux_current_A",
+    "powertrain.loss_quadratic_per_W",
+    "powertrain.loss_linear",
+    "powertrain.accessory_power_W",
+    "powertrain.loss_noload_W",
 )
 #: Sample spacing at which the thermal stage compares model and measurement [s].
 THERMAL_OBSERVE_EVERY_S = 1.0
@@ -450,9 +453,7 @@ def identify(
             current = current.with_values({k: v}, source=_source(stage, k, names))
         out.stages.append(stage)
 
-    losses = loss_form(params) or any(
-        k in free for k in LOSS_KEYS if k not in FORCE_KEYS
-    )
+    losses = loss_form(params) or any(k in free for k in LOSS_KEYS if k not in FORCE_KEYS)
     loss_free: list[str] = []
     free_before = list(free)
     if losses:

@@ -1147,7 +1147,12 @@ def fit_vehicle_losses(
     def force_of(p):
         f = p[MASS] * pieces["x_mass"]
         if road:
-            f = f + p[LOAD_A] * pieces["x_a"] + p[LOAD_B] * pieces["x_b"] + p[LOAD_C] * pieces["x_c"]
+            f = (
+                f
+                + p[LOAD_A] * pieces["x_a"]
+                + p[LOAD_B] * pieces["x_b"]
+                + p[LOAD_C] * pieces["x_c"]
+            )
         else:
             f = f + p[MASS] * p[ROLLING] * pieces["x_rolling"] + p[DRAG] * pieces["x_drag"]
         return f
@@ -1172,7 +1177,11 @@ def fit_vehicle_losses(
         cols = []
         for j, k in enumerate(free):
             if k == MASS:
-                dfm = pieces["x_mass"] if road else pieces["x_mass"] + p[ROLLING] * pieces["x_rolling"]
+                dfm = (
+                    pieces["x_mass"]
+                    if road
+                    else pieces["x_mass"] + p[ROLLING] * pieces["x_rolling"]
+                )
                 col = d_force * dfm
             elif k == ROLLING:
                 col = d_force * p[MASS] * pieces["x_rolling"]
