@@ -377,10 +377,13 @@ def test_identification_kernel_scales_the_ohmic_heat_by_the_arrhenius_factor():
         expected.append(reference_model.exact_step(temp, tau, eta, 1.0))
     expected = np.array(expected)
     np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-9)
-    # the factor matters here: a cold pack (0 -> ~25 C) heats clearly more than with E_a = 0
+    # the factor matters here: below T_ref the pack heats faster than with E_a = 0, above it
+    # slower (the pack crosses 25 C during the drive)
     flat = simulate_temperature([d], params.with_values(
         {"battery.activation_energy_J_mol": 0.0}), initial_C=[0.0])[0]  # fmt: skip
-    assert expected[-1] - flat[-1] > 1.0
+    cold = np.flatnonzero(expected < 15.0)[-1]
+    assert expected[cold] - flat[cold] > 0.5
+    assert expected[-1] > 30.0 and (expected[-1] - expected[-300]) < (flat[-1] - flat[-300])
     cycle = Cycle(t, np.zeros(n), ambient_C=ambient, current_A=current)
     ref = simulate(cycle, params, t0_C=0.0, drive_from="current",
                    stop_at_floor=False).timeseries["temperature_C"].to_numpy()  # fmt: skip

@@ -33,6 +33,7 @@ from .stages import (
     JOINT_KEYS,
     LOG_FLOOR,
     LOSS_KEYS,
+    LOSS_POSITIVE,
     MASS,
     PAPER_FREE,
     POSITIVE_KEYS,
@@ -269,8 +270,18 @@ def not_identified(
         )
     # a positive quantity known to no better than its own size is not identified (for a signed
     # one such as the entropic coefficient or the heat offset, it is only compatible with zero)
-    positive = [k for k in names if k in POSITIVE_KEYS]
+    positive = [k for k in names if k in POSITIVE_KEYS or k in LOSS_POSITIVE]
     loose = max(positive, key=rel) if positive else None
+    if loose is not None and rel(loose) > RELATIVE_ERROR_LIMIT and loose in ZERO_ALLOWED:
+        return (
+            loose,
+            (
+                f"its {stage.stage} estimate ({stage.values[loose]:.3g}) is below its standard "
+                f"error ({stage.stderr[loose]:.3g}): compatible with zero, a physical value "
+                "for it: fixed at 0"
+            ),
+            0.0,
+        )
     if loose is not None and rel(loose) > RELATIVE_ERROR_LIMIT:
         return (
             loose,
