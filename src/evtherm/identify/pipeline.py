@@ -410,7 +410,8 @@ def identify(
     check : bool, optional
         Run the consistency check on the identified set (``Identification.check``).
     observe_every_s : float, optional
-        Spacing at which the thermal stage compares model and measurement [s].
+        Spacing at which the thermal and the vehicle+losses stages compare model and
+        measurement [s].
 
     Returns
     -------
@@ -554,7 +555,9 @@ def identify(
                 say(f"stage 1+2/3, vehicle+losses: {', '.join(loss_free)} from {len(used)} "
                     "drive(s)")  # fmt: skip
                 stage, current = _prune(
-                    lambda f, p: fit_vehicle_losses(used, p, f, bounds, loss=current_loss),
+                    lambda f, p: fit_vehicle_losses(
+                        used, p, f, bounds, loss=current_loss, observe_every_s=observe_every_s
+                    ),
                     loss_free, prune, out, current,
                 )  # fmt: skip
                 if stage is not None:

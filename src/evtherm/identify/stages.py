@@ -1089,6 +1089,7 @@ def fit_vehicle_losses(
     max_nfev: int = 200,
     loss: str = "linear",
     f_scale_A: float = 1.0,
+    observe_every_s: float | None = None,
 ) -> StageResult:
     """Vehicle and powertrain losses together from measured current, voltage, speed and grade.
 
@@ -1106,6 +1107,11 @@ def fit_vehicle_losses(
         ``{key: (lower, upper)}``.
     max_nfev, loss, f_scale_A : optional
         As in :func:`fit_vehicle_current`.
+    observe_every_s : float, optional
+        Compare model and measurement only at samples at least this far apart [s] (the model
+        is pointwise, so this only thins the observations: the current residuals of road logs
+        are correlated over seconds, so 10 Hz holds little more than 1 Hz, at 10x the cost).
+        The metrics are of every sample. None: every sample.
 
     Returns
     -------
@@ -1128,8 +1134,12 @@ def fit_vehicle_losses(
     free = [k for k in allowed if k in (loss_candidates(params) if free is None else free)]
     if not free:
         raise InputError("vehicle+losses stage: no free parameter")
-    current, segments = concat(drives, "current_A")
-    pieces = loss_model(drives, params)
+    current_all, segments_all = concat(drives, "current_A")
+    pieces_all = loss_model(drives, params)
+    time_all, _ = concat(drives, "time_s")
+    obs, segments = observation_rows(time_all, segments_all, observe_every_s)
+    current = current_all[obs]
+    pieces = {k: (None if x is None else x[obs]) for k, x in pieces_all.items()}
     v, u, aux = pieces["v"], pieces["u"], pieces["aux"]
     pt = params.powertrain
     base = {k: (params.get(k) if params.get(k) is not None else 0.0) for k in allowed}
@@ -1218,10 +1228,14 @@ def fit_vehicle_losses(
     if not res.success:
         warns.append(f"vehicle+losses: did not converge ({res.message})")
     values = from_fit_coordinates(res.x, is_log)
-    model_i = current + resid
+    pieces = pieces_all  # the metrics on every sample
+    v, u, aux = pieces["v"], pieces["u"], pieces["aux"]
+    model_i = model(res.x)[-1]
+    current, segments = current_all, segments_all
     metrics = channel_metrics(current, model_i) | {"channel": "current_A", "unit": "A"}
     metrics["per_drive"] = _per_drive(segments, drives, current, model_i)
     metrics.update({k: info[k] for k in ("autocorrelation_factor", "condition")})
+    metrics["observed_samples"] = int(obs.size)
     fixed = {k: base[k] for k in allowed if k not in free}
     return StageResult(
         "vehicle+losses", {k: float(x) for k, x in zip(free, values, strict=True)}, stderr,

@@ -1,0 +1,143 @@
+"""The vehicle+losses stage (issue 13, item 5): the loss polynomial, accessory load and vehicle of
+the issue 11 contract recovered from drives generated here from the contract's formula.
+
+The drives' current is written out from the equations of ``../shared/docs/model-notes.md``
+("Beyond the paper") in plain NumPy below; it shares no code with the package.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from evtherm.identify import identify
+from evtherm.identify.data import DriveArrays
+from evtherm.identify.stages import fit_vehicle_losses, loss_candidates, model_power_current
+from evtherm.params import load_params
+
+K_ROT, G, AREA, RHO, VOLT = 1.05, 9.81, 2.3, 1.2, 360.0
+TRUTH = {"vehicle.mass_kg": 1500.0, "vehicle.drag_coefficient": 0.29,
+         "vehicle.rolling_resistance": 0.009, "powertrain.loss_linear": 0.08,
+         "powertrain.loss_quadratic_per_W": 1.5e-6, "powertrain.accessory_power_W": 600.0,
+}  # fmt: skip
+ROAD = {"vehicle.road_load_A_N": 150.0, "vehicle.road_load_B_N_per_mps": 2.0,
+        "vehicle.road_load_C_N_per_mps2": 0.45}  # fmt: skip
+
+
+def _speed(n, seed):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n, dtype=float)
+    v = 14 + 10 * np.sin(2 * np.pi * t / (400 + 50 * seed)) + 5 * np.sin(2 * np.pi * t / 37)
+    v += np.convolve(rng.normal(0, 2.0, n), np.ones(9) / 9, mode="same")
+    stops = np.clip(((t % 500) - 30) / 12, 0, 1) * np.clip((500 - (t % 500)) / 12, 0, 1)
+    return t, np.clip(v, 0, None) * stops
+
+
+def _current(t, v, grade, values, road=False):
+    """i = (P_w + c1|P_w| + c2 P_w^2 + P_acc)/U, efficiencies 1 (the pure loss polynomial)."""
+    a = np.zeros_like(v)
+    a[1:] = np.diff(v) / np.diff(t)  # Eq. 15, backward difference
+    m = values["vehicle.mass_kg"]
+    alpha = np.arctan(grade)
+    moving = v > 0
+    if road:
+        f = (np.where(moving, values["vehicle.road_load_A_N"], 0.0)
+             + values["vehicle.road_load_B_N_per_mps"] * v
+             + values["vehicle.road_load_C_N_per_mps2"] * v * v
+             + K_ROT * m * a + m * G * np.sin(alpha))  # fmt: skip
+    else:
+        f = (K_ROT * m * a + m * G * np.sin(alpha)
+             + np.where(moving, m * G * values["vehicle.rolling_resistance"] * np.cos(alpha), 0)
+             + 0.5 * RHO * AREA * values["vehicle.drag_coefficient"] * v * v)  # fmt: skip
+    pw = f * v
+    p = (pw + values["powertrain.loss_linear"] * np.abs(pw)
+         + values["powertrain.loss_quadratic_per_W"] * pw * pw
+         + values["powertrain.accessory_power_W"])  # fmt: skip
+    return p / VOLT, a
+
+
+def _drives(values, road=False, noise_A=3.0, seed=0, n_drives=3, n=4000):
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n_drives):
+        t, v = _speed(n, k + 1)
+        grade = 0.03 * np.sin(2 * np.pi * t / (900 + 100 * k))
+        i, a = _current(t, v, grade, values, road)
+        out.append(DriveArrays(f"d{k}", t, v, a, grade, current_A=i + rng.normal(0, noise_A, n),
+                               voltage_V=np.full(n, VOLT)))  # fmt: skip
+    return out
+
+
+def _base(road=False):
+    values = {"vehicle.rotating_mass_factor": K_ROT, "vehicle.gravity_m_s2": G,
+              "vehicle.frontal_area_m2": AREA, "vehicle.air_density_kg_m3": RHO,
+              "vehicle.air_density_from_ambient": 0.0, "powertrain.efficiency_drive": 1.0,
+              "powertrain.efficiency_regen": 1.0, "powertrain.aux_current_A": 0.0,
+              "powertrain.loss_noload_W": 0.0,
+              # start values away from the truth
+              "vehicle.mass_kg": 1300.0, "vehicle.drag_coefficient": 0.35,
+              "vehicle.rolling_resistance": 0.012, "powertrain.loss_linear": 0.05,
+              "powertrain.loss_quadratic_per_W": 1e-7, "powertrain.accessory_power_W": 300.0,
+    }  # fmt: skip
+    if road:
+        values.update({"vehicle.road_load_A_N": 100.0, "vehicle.road_load_B_N_per_mps": 0.5,
+                       "vehicle.road_load_C_N_per_mps2": 0.3})  # fmt: skip
+    else:
+        values.update({"vehicle.road_load_A_N": None, "vehicle.road_load_B_N_per_mps": None,
+                       "vehicle.road_load_C_N_per_mps2": None})  # fmt: skip
+    return load_params("nissan-leaf-2013").with_values(values)
+
+
+def test_package_power_model_matches_the_formula_written_here():
+    truth = _base().with_values(TRUTH)
+    drives = _drives(TRUTH, noise_A=0.0)
+    got = model_power_current(drives, truth)
+    np.testing.assert_allclose(got, np.concatenate([d.current_A for d in drives]), atol=1e-9)
+    values = {**TRUTH, **ROAD}
+    road = _base(road=True).with_values(values)
+    drives = _drives(values, road=True, noise_A=0.0)
+    got = model_power_current(drives, road)
+    np.testing.assert_allclose(got, np.concatenate([d.current_A for d in drives]), atol=1e-9)
+
+
+@pytest.mark.parametrize("road", [False, True])
+def test_vehicle_losses_recovered_within_their_intervals(road):
+    values = {**TRUTH, **(ROAD if road else {})}
+    base = _base(road)
+    drives = _drives(values, road=road, seed=11)
+    free = loss_candidates(base)
+    assert ("vehicle.road_load_A_N" in free) == road and (
+        "vehicle.drag_coefficient" in free
+    ) != road
+    result = fit_vehicle_losses(drives, base, free)
+    assert result.info["converged"]
+    for key in free:
+        est, se = result.values[key], result.stderr[key]
+        assert np.isfinite(se) and se > 0, key
+        assert abs(est - values[key]) < 4 * se, (key, est, values[key], se)
+        lo, hi = result.interval95[key]
+        assert lo > 0 or key == "vehicle.road_load_B_N_per_mps"  # log space: never below zero
+
+
+def test_identify_fits_the_losses_not_the_efficiencies_for_a_loss_form_set():
+    """A base set in the loss form gets the loss stage, and its efficiencies stay 1."""
+    drives = _drives(TRUTH, seed=3)
+    ident = identify(drives, _base(), check=False)
+    assert [s.stage for s in ident.stages][0] == "vehicle+losses"
+    assert ident.params.powertrain.efficiency_drive == 1.0
+    assert ident.params.powertrain.loss_linear == pytest.approx(0.08, abs=0.02)
+    assert ident.params.powertrain.accessory_power_W == pytest.approx(600.0, rel=0.1)
+
+
+def test_an_accessory_load_of_zero_is_fixed_at_zero_or_resolved_as_small():
+    """Truth 0 (a physical value for it): either fixed at 0 by the identifiability analysis,
+    or an estimate within 4 standard errors of 0; never a written negative load."""
+    values = {**TRUTH, "powertrain.accessory_power_W": 0.0}
+    for seed in (5, 6, 7):
+        ident = identify(_drives(values, seed=seed), _base(), check=False)
+        got = ident.params.powertrain.accessory_power_W
+        stage = ident.stage("vehicle+losses")
+        if "powertrain.accessory_power_W" in ident.fixed_by_data:
+            assert got == 0.0
+        else:
+            assert 0.0 < got < 4 * stage.stderr["powertrain.accessory_power_W"]
