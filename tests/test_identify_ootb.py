@@ -290,6 +290,21 @@ def test_active_cooling_span_is_masked_in_the_thermal_stage(tmp_path):
     assert set(ident.stage("thermal").metrics["per_drive"]) == {"hot#1", "hot#2"}
 
 
+
+def test_a_modelled_actuator_is_not_masked(tmp_path):
+    """The hook for the cabin/HVAC model (issue 12): an actuator the thermal model has is
+    fitted, not masked."""
+    frame = _frame()
+    frame["temperature_C"] = frame["temperature_C"] + 20.0
+    frame["ac_power_W"] = 300.0
+    frame.loc[600:900, "ac_power_W"] = 2500.0
+    path = _csv(tmp_path / "hot.csv", frame)
+    ident = identify(load_drives([path]), _base(), free=["thermal.conductance_W_K"],
+                     modelled_actuators=("cooling",))  # fmt: skip
+    assert ident.masked == []
+    assert set(ident.stage("thermal").metrics["per_drive"]) == {"hot"}
+
+
 # ---------------------------------------------------------------------------------------------
 # The consistency gate, cross-validation, folders
 

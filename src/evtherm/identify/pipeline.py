@@ -363,6 +363,7 @@ def identify(
     current_loss: str = "linear",
     check: bool = True,
     observe_every_s: float | None = THERMAL_OBSERVE_EVERY_S,
+    modelled_actuators: Sequence[str] = (),
 ) -> Identification:
     """Identify the model's parameters from measured drives, stage by stage.
 
@@ -412,6 +413,11 @@ def identify(
     observe_every_s : float, optional
         Spacing at which the thermal and the vehicle+losses stages compare model and
         measurement [s].
+    modelled_actuators : sequence of str, optional
+        Actuators (``"cooling"``, ``"heating"``: :data:`evtherm.identify.screen.ACTUATORS`)
+        the thermal model has, whose spans are then not masked: the hook for the cabin and
+        pack heat-path model of issue 12 (none today; ``heating_input`` implies
+        ``"heating"``).
 
     Returns
     -------
@@ -552,6 +558,25 @@ def identify(
                     + "; ".join(f"{n}: {r}" for n, r in out.left_out["vehicle+losses"].items())
                 )
             else:
+                pt = current.powertrain
+                acc, c0 = "powertrain.accessory_power_W", "powertrain.loss_noload_W"
+                if acc in loss_free and c0 not in loss_free and pt.loss_noload_W != 0.0:
+                    # one constant at every sample: fitted as the accessory load (c0 held at 0
+                    # would otherwise bound the sum from below)
+                    total = pt.loss_noload_W + pt.accessory_power_W
+                    current = current.with_values(
+                        {c0: 0.0},
+                        source=(
+                            "evtherm fit: carried by powertrain.accessory_power_W (c0 and the "
+                            "accessories act at every sample; the fit gives their sum)"
+                        ),
+                    )
+                    current = current.with_values({acc: total}, source="start value: c0 + "
+                                                  "accessories of the base set")  # fmt: skip
+                    out.notes.append(
+                        f"{c0} ({pt.loss_noload_W:g} W) moved into {acc}: both act at every "
+                        "sample, so the data give only their sum, fitted as the accessory load"
+                    )
                 say(f"stage 1+2/3, vehicle+losses: {', '.join(loss_free)} from {len(used)} "
                     "drive(s)")  # fmt: skip
                 stage, current = _prune(
@@ -593,7 +618,9 @@ def identify(
         if with_temp:
             with_temp = usable("thermal", with_temp, "current_A", "temperature_C")
         if with_temp and mask_actuators and thermal_method == "output-error":
-            with_temp, masked = thermal_pieces(with_temp, heating_modelled=heating_input)
+            with_temp, masked = thermal_pieces(
+                with_temp, heating_modelled=heating_input, modelled=tuple(modelled_actuators)
+            )
             out.masked += masked
         if not with_temp:
             why = "no drive has a usable temperature_C and current_A"

@@ -171,8 +171,15 @@ def _spans(mask: np.ndarray, t: np.ndarray, margin_s: float) -> list[tuple[float
     return spans
 
 
+#: Actuators a mask rule exists for. The hook for the cabin/HVAC and pack heat-path model
+#: (issue 12): once the thermal stage models an actuator, the caller names it in
+#: ``modelled`` (``identify(..., modelled_actuators=...)``) and its spans are fitted instead of
+#: masked.
+ACTUATORS = ("cooling", "heating")
+
+
 def actuator_spans(
-    d: DriveArrays, heating_modelled: bool = False
+    d: DriveArrays, heating_modelled: bool = False, modelled: tuple[str, ...] = ()
 ) -> list[tuple[float, float, str]]:
     """Spans of drive ``d`` where an actuator the passive heat balance lacks acts on the pack.
 
@@ -183,7 +190,9 @@ def actuator_spans(
         (see :func:`thermal_pieces`), the temperature and the loader's suspect channels.
     heating_modelled : bool, optional
         A heating input is fitted (``heating_input``): the heater is then part of the model
-        and not masked.
+        and not masked (the same as ``"heating"`` in ``modelled``).
+    modelled : tuple of str, optional
+        Actuators of :data:`ACTUATORS` the thermal model has (not masked).
 
     Returns
     -------
@@ -195,7 +204,9 @@ def actuator_spans(
     t, temp = d.time_s, d.temperature_C
     suspect = d.meta.get("suspect_channels", {}) or {}
     ac = d.meta.get("ac_power_W")
-    if ac is not None and "ac_power_W" not in suspect:
+    if "heating" in modelled:
+        heating_modelled = True
+    if ac is not None and "ac_power_W" not in suspect and "cooling" not in modelled:
         cooling = (ac >= COOLING_AC_W) & (temp >= COOLING_FROM_C)
         for a, b in _spans(cooling, t, MASK_MARGIN_S):
             out.append((a, b, (
@@ -233,7 +244,7 @@ def slice_drive(d: DriveArrays, rows: slice, name: str) -> DriveArrays:
 
 
 def thermal_pieces(
-    drives: list[DriveArrays], heating_modelled: bool = False
+    drives: list[DriveArrays], heating_modelled: bool = False, modelled: tuple[str, ...] = ()
 ) -> tuple[list[DriveArrays], list[str]]:
     """The drives for the thermal stage with actuator spans cut out, and what was masked.
 
@@ -248,7 +259,7 @@ def thermal_pieces(
     pieces: list[DriveArrays] = []
     notes: list[str] = []
     for d in drives:
-        spans = actuator_spans(d, heating_modelled)
+        spans = actuator_spans(d, heating_modelled, modelled)
         if not spans:
             pieces.append(d)
             continue
