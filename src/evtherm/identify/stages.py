@@ -662,13 +662,27 @@ def fit_vehicle_current(
 THERMAL_LINEAR_KEYS = (UA, ENTROPIC, Q0, R_THERM)
 
 
-def thermal_regressors(drives: Sequence[DriveArrays], ambient_C=None, current=None) -> dict:
-    """Heat-balance regressors [W per unit parameter] at the measured temperature."""
+def thermal_regressors(
+    drives: Sequence[DriveArrays], ambient_C=None, current=None, params: Params | None = None
+) -> dict:
+    """Heat-balance regressors [W per unit parameter] at the measured temperature.
+
+    The ohmic heat's regressor is ``f(T) i^2`` with the Arrhenius factor of ``params``
+    (:func:`evtherm.battery.arrhenius_factor` at the measured temperature; 1 without
+    ``params`` or with ``E_a = 0``), so the linear forms share R(T) with the engine.
+    """
     temp, _ = concat(drives, "temperature_C")
     i = np.concatenate(current) if current is not None else concat(drives, "current_A")[0]
     amb = np.concatenate(ambient_C)
+    factor = 1.0
+    if params is not None and params.battery.activation_energy_J_mol != 0.0:
+        from ..battery import arrhenius_factor
+
+        factor = arrhenius_factor(
+            temp, params.battery.activation_energy_J_mol, params.battery.reference_temperature_C
+        )
     return {
-        R_THERM: i * i,
+        R_THERM: factor * i * i,
         ENTROPIC: i * (temp + KELVIN_OFFSET),
         UA: -(temp - amb),
         Q0: -np.ones_like(temp),
@@ -743,7 +757,7 @@ def fit_thermal_linear(
     c_therm = th.heat_capacity_J_K
     ambient = ambient_series(drives, params)
     temps = [_smooth(d.temperature_C, smooth_samples) for d in drives]
-    regs = thermal_regressors(drives, ambient, current)
+    regs = thermal_regressors(drives, ambient, current, params)
     n = sum(len(d) for d in drives)
     _, segments = concat(drives, "time_s")
     fixed_vals = {R_THERM: th.resistance_ohm, ENTROPIC: th.entropic_V_K, UA: th.conductance_W_K,
