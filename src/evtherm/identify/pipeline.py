@@ -70,6 +70,8 @@ ZERO_ALLOWED = (
     "powertrain.accessory_power_W",
     "powertrain.loss_noload_W",
 )
+#: Weight of each drive's charge (energy) in the vehicle+losses fit.
+ENERGY_WEIGHT = 3.0
 #: Sample spacing at which the thermal stage compares model and measurement [s].
 THERMAL_OBSERVE_EVERY_S = 1.0
 
@@ -364,6 +366,7 @@ def identify(
     check: bool = True,
     observe_every_s: float | None = THERMAL_OBSERVE_EVERY_S,
     modelled_actuators: Sequence[str] = (),
+    energy_weight: float = ENERGY_WEIGHT,
 ) -> Identification:
     """Identify the model's parameters from measured drives, stage by stage.
 
@@ -418,6 +421,9 @@ def identify(
         the thermal model has, whose spans are then not masked: the hook for the cabin and
         pack heat-path model of issue 12 (none today; ``heating_input`` implies
         ``"heating"``).
+    energy_weight : float, optional
+        Weight of each drive's charge in the vehicle+losses fit (one residual per drive; see
+        :func:`~evtherm.identify.stages.fit_vehicle_losses`).
 
     Returns
     -------
@@ -581,7 +587,8 @@ def identify(
                     "drive(s)")  # fmt: skip
                 stage, current = _prune(
                     lambda f, p: fit_vehicle_losses(
-                        used, p, f, bounds, loss=current_loss, observe_every_s=observe_every_s
+                        used, p, f, bounds, loss=current_loss, observe_every_s=observe_every_s,
+                        energy_weight=energy_weight,
                     ),
                     loss_free, prune, out, current,
                 )  # fmt: skip

@@ -1104,6 +1104,7 @@ def fit_vehicle_losses(
     loss: str = "linear",
     f_scale_A: float = 1.0,
     observe_every_s: float | None = None,
+    energy_weight: float = 0.0,
 ) -> StageResult:
     """Vehicle and powertrain losses together from measured current, voltage, speed and grade.
 
@@ -1126,6 +1127,10 @@ def fit_vehicle_losses(
         is pointwise, so this only thins the observations: the current residuals of road logs
         are correlated over seconds, so 10 Hz holds little more than 1 Hz, at 10x the cost).
         The metrics are of every sample. None: every sample.
+    energy_weight : float, optional
+        Weight of one extra residual per drive, ``w*sqrt(n_d)*(mean model current - mean
+        measured current)`` over its observed samples (the drive's charge, hence its energy
+        at the measured voltage); 0: none. The covariance is of the sample residuals alone.
 
     Returns
     -------
@@ -1189,10 +1194,23 @@ def fit_vehicle_losses(
                  * np.abs(wheel) + p[LOSS_C2] * wheel * wheel + p[ACCESSORY] + aux)  # fmt: skip
         return p, force, wheel, pt.aux_current_A + power / u
 
+    n_obs = current.size
+    root_n = np.array([np.sqrt(sg.stop - sg.start) for sg in segments])
+
+    def with_energy(rows):
+        if not energy_weight:
+            return rows
+        means = np.array([np.mean(rows[sg], axis=0) for sg in segments])
+        extra = energy_weight * (root_n[:, None] * means if rows.ndim == 2 else root_n * means)
+        return np.concatenate([rows, extra])
+
     def residual(x):
-        return model(x)[-1] - current
+        return with_energy(model(x)[-1] - current)
 
     def jacobian(x):
+        return with_energy(sample_jacobian(x))
+
+    def sample_jacobian(x):
         p, force, wheel, _ = model(x)
         # d i / d P_w, times V for d i / d F
         d_wheel = (np.where(force > 0, inv_d, inv_r) + p[LOSS_C1] * np.sign(wheel)
@@ -1230,8 +1248,8 @@ def fit_vehicle_losses(
         residual, x0, jac=jacobian, bounds=(xlo, xhi), x_scale=scale, method="trf",
         max_nfev=max_nfev, loss=loss, f_scale=f_scale_A,
     )  # fmt: skip
-    J = jacobian(res.x)
-    resid = res.fun
+    J = sample_jacobian(res.x)
+    resid = res.fun[:n_obs]
     cov, info = covariance(J, resid, segments)
     stderr, interval, corr = summarise_uncertainty(free, res.x, cov, info["dof"], is_log)
     warns = identifiability_warnings(free, corr, info["rank"], "vehicle+losses")
