@@ -14,7 +14,10 @@ Runs, through the command line only, and prints the tables of docs/validation.md
    input; they have battery heating the passive model lacks);
 3. ``evtherm fit ../shared/data/bev-dyno/UDDS_HWY_US06_NYCC_CSS/*.xlsx --cv 17``: leave one
    dyno test out (energy of the held-out test from speed);
-4. the README's fit example, then ``evtherm check`` on the set it writes.
+4. the README's fit example, then ``evtherm check`` on the set it writes;
+5. a diagnostic, not a prediction: the set fitted on all 24 summer trips simulated over each
+   trip from its first reading and from the initial temperature its own fit estimated (which
+   uses the whole trip), to show how much of the error is the 1 C initial reading.
 
 Outputs go to $EVTHERM_IDENTIFY_DIR (default: the system temporary folder,
 ``evtherm-identify``), outside the project. Takes about 5 minutes.
@@ -136,6 +139,32 @@ def dyno_table(metrics: Path) -> str:
     return head + "\n\n" + "\n".join(rows)
 
 
+def initial_state_diagnostic(params_path: Path, report: Path, trips: list[str]) -> str:
+    """Median RMSE over the trips from the first reading and from the fitted T_0 (in-sample)."""
+    sys.path.insert(0, str(ROOT / "src"))
+    from evtherm.identify import load_measured
+    from evtherm.identify.data import drive_arrays
+    from evtherm.identify.thermal import simulate_temperature
+    from evtherm.params import read_params
+
+    params = read_params(params_path)
+    doc = json.loads(report.read_text())
+    fitted = next(s for s in doc["stages"] if s["stage"] == "thermal")["info"]["initial_C"]
+    first, own, worst = [], [], []
+    for d in (drive_arrays(m) for m in load_measured(trips)):
+        t0 = fitted.get(d.name, fitted.get(f"{d.name}#1"))
+        a = simulate_temperature([d], params)[0] - d.temperature_C
+        b = simulate_temperature([d], params, initial_C=[t0])[0] - d.temperature_C
+        first.append(float(np.sqrt(np.mean(a * a))))
+        own.append(float(np.sqrt(np.mean(b * b))))
+        worst.append((float(np.max(np.abs(b))), d.name))
+    return (
+        f"initial-state diagnostic (set fitted on all {len(trips)}, in-sample): median T RMSE "
+        f"{np.median(first):.3f} C from the first reading, {np.median(own):.3f} C from the "
+        f"fitted initial temperature (worst max {max(worst)[0]:.2f} C, {max(worst)[1]})"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     argparse.ArgumentParser(
         prog="scripts/validate_issue13.py", description=__doc__.split("\n\n", 1)[0]
@@ -168,6 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     print("\nWhat the defaults decided on the fit of all 24:")
     print("\n".join(report_lines(i3.parent / "i3-report.json")))
     print()
+    print(initial_state_diagnostic(i3, i3.parent / "i3-report.json", summer))
     for mode in ("current", "speed"):
         print(winter_table(BUILD / f"issue13-winter-{mode}" / "metrics.json", f"from {mode}"))
     print("\n## dyno, leave one test out (17 folds)\n")
