@@ -141,3 +141,27 @@ def test_an_accessory_load_of_zero_is_fixed_at_zero_or_resolved_as_small():
             assert got == 0.0
         else:
             assert 0.0 < got < 4 * stage.stderr["powertrain.accessory_power_W"]
+
+
+def test_fit_command_takes_a_bound_on_a_default_loss_parameter(tmp_path):
+    """--bound on a loss-stage candidate of the default free set is accepted (it was refused
+    as 'not a free parameter' when the check knew only the paper's nine), and it binds."""
+    import pandas as pd
+
+    from evtherm.cli import main
+    from evtherm.params import read_params, write_params
+
+    base = tmp_path / "base.toml"
+    write_params(_base(), base)
+    paths = []
+    for d in _drives(TRUTH, seed=4, n_drives=2):
+        path = tmp_path / f"{d.name}.csv"
+        frame = {"time_s": d.time_s, "speed_mps": d.speed_mps, "current_A": d.current_A,
+                 "voltage_V": d.voltage_V, "grade": d.grade}  # fmt: skip
+        pd.DataFrame(frame).to_csv(path, index=False)
+        paths.append(str(path))
+    out = tmp_path / "fit" / "set.toml"
+    args = ["fit", *paths, "--params", str(base), "--quiet", "--no-figures", "--out", str(out),
+            "--bound", "powertrain.loss_linear=0:0.05"]  # fmt: skip
+    assert main(args) == 0
+    assert read_params(out).powertrain.loss_linear <= 0.05 + 1e-9

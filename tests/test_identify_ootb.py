@@ -290,7 +290,6 @@ def test_active_cooling_span_is_masked_in_the_thermal_stage(tmp_path):
     assert set(ident.stage("thermal").metrics["per_drive"]) == {"hot#1", "hot#2"}
 
 
-
 def test_a_modelled_actuator_is_not_masked(tmp_path):
     """The hook for the cabin/HVAC model (issue 12): an actuator the thermal model has is
     fitted, not masked."""

@@ -42,12 +42,16 @@ def _bound(text: str) -> tuple[str, tuple[float, float]]:
     return key, (lo, hi)
 
 
-def _check_fit_options(args, free, bounds) -> None:
+def _check_fit_options(args, free, bounds, base=None) -> None:
     """--bound only on a free parameter; --thermal-below a finite temperature."""
     from ..guards import check_real
+    from ..identify.pipeline import default_free
     from ..identify.stages import PAPER_FREE
 
-    chosen = list(PAPER_FREE if free is None else free)
+    if free is None:
+        chosen = default_free(base) if base is not None else list(PAPER_FREE)
+    else:
+        chosen = list(free)
     for key in bounds:
         if key not in chosen:
             raise InputError(
@@ -83,7 +87,9 @@ def register(subparsers) -> dict:
     fit.add_argument(
         "--free", metavar="KEY,...",
         help="parameters to identify (default: the paper's nine, rolling resistance, capacity "
-        "and voltage, as the data's channels allow and the identifiability analysis keeps)",
+        "and voltage; for a set with the loss polynomial the vehicle, c1, c2 and the accessory "
+        "load instead of the efficiencies; as the data's channels allow and the "
+        "identifiability analysis keeps)",
     )  # fmt: skip
     fit.add_argument(
         "--bound", action="append", default=[], metavar="KEY=LO:HI",
@@ -183,7 +189,7 @@ def cmd_fit(args) -> int:
     bounds = dict(_bound(b) for b in args.bound)
     if args.cv is not None and args.cv < 2:
         raise InputError(f"--cv {args.cv}: expected a number of folds >= 2")
-    _check_fit_options(args, free, bounds)
+    _check_fit_options(args, free, bounds, base)
     drives = _load(args, say)
     if args.cv is not None:  # bad input before any fit runs
         from ..identify.crossval import folds_by_drive
