@@ -37,8 +37,8 @@ class StageResult:
     Attributes
     ----------
     stage : str
-        ``"force"``, ``"current"``, ``"vehicle+current"``, ``"thermal-linear"`` or
-        ``"thermal"``.
+        ``"force"``, ``"current"``, ``"vehicle+current"``, ``"vehicle+losses"``,
+        ``"thermal-linear"`` or ``"thermal"``.
     values : dict of str to float
         Estimated value of each free parameter key (``"vehicle.mass_kg"``...).
     stderr : dict of str to float
