@@ -315,3 +315,22 @@ def test_climate_study_climate_control_costs_range_most_in_the_cold():
     # the study's energy is the pack's: the climate control's share is part of it
     on = tab[(tab["hvac"] == "on") & (tab["btms"] == "off")]
     assert (on["hvac_energy_kWh"] < on["energy_kWh"]).all()
+
+
+def test_a_heat_w_column_of_a_drive_csv_is_read_and_checked(tmp_path):
+    from evtherm.cycles import load_cycle
+    from evtherm.errors import DataError
+
+    path = tmp_path / "parked.csv"
+    rows = "".join(f"{t},0.0,{800.0},0.0\n" for t in range(0, 3601, 10))
+    path.write_text("time_s,speed_mps,heat_W,ambient_C\n" + rows)
+    p = load_params(LEAF).with_values(PAPER | {"powertrain.aux_current_A": 0.0})
+    th = p.thermal
+    r = simulate(load_cycle(str(path)), p, t0_C=0.0)
+    t = r.timeseries["time_s"].to_numpy()
+    t_inf = (800.0 - th.heat_offset_W) / th.conductance_W_K
+    expected = t_inf * (1.0 - np.exp(-th.conductance_W_K / th.heat_capacity_J_K * t))
+    np.testing.assert_allclose(r.timeseries["temperature_C"], expected, rtol=0, atol=1e-9)
+    path.write_text("time_s,speed_mps,heat_W\n0,0,1\n1,0,x\n")
+    with pytest.raises(DataError, match="heat_W"):
+        load_cycle(str(path))

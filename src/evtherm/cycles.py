@@ -426,7 +426,8 @@ def read_cycle_file(path: str | Path) -> Cycle:
         cyc = Cycle(
             time_s - time_s[0], speed, name=path.stem, grade=grade,
             ambient_C=column("ambient_c", "ambient_C"), wind_mps=column("wind_mps", "wind_mps"),
-            elevation_m=column("elevation_m", "elevation_m"), description=f"from {path.name}",
+            elevation_m=column("elevation_m", "elevation_m"), heat_W=column("heat_w", "heat_W"),
+            description=f"from {path.name}",
         )  # fmt: skip
     except InputError as exc:  # name the file, not only the drive
         raise DataError(str(exc).replace(f"{path.stem}: ", f"{path}: ", 1)) from None
