@@ -10,6 +10,7 @@ import pytest
 
 from datapaths import SHARED_DATA, require
 from evtherm import load_params
+from evtherm.cycles import load_cycle
 
 LBF_N = 4.4482216152605
 MPH_MPS = 0.44704
@@ -136,7 +137,9 @@ def test_default_leaf_reproduces_its_epa_tests_within_5_percent(fine):
             float(r["RND_ADJ_FE"]) for r in rows if r["Test Procedure Description"].endswith(test)
         ]
         battery_wh_per_km = 0.86 * float(np.mean([33705.0 / m for m in mpge])) / 1.609344
-        drive = _fine_cycle(cycle) if fine else cycle
+        # the named cycle a user runs (`--cycle udds` with the cycles directory)
+        named = load_cycle(cycle, cycles_dir=require(SHARED_DATA / "cycles"))
+        drive = _fine_cycle(cycle) if fine else named
         res = simulate(drive, params, t0_C=25.0, soc0_pct=90.0, ambient_C=25.0)
         model[cycle] = res.summary["consumption_Wh_per_km"]
         assert model[cycle] == pytest.approx(battery_wh_per_km, rel=0.05), cycle
