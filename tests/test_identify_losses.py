@@ -165,3 +165,48 @@ def test_fit_command_takes_a_bound_on_a_default_loss_parameter(tmp_path):
             "--bound", "powertrain.loss_linear=0:0.05"]  # fmt: skip
     assert main(args) == 0
     assert read_params(out).powertrain.loss_linear <= 0.05 + 1e-9
+
+
+def _voltage_drives(r_ref, ea, seed, n_drives=4, n=3000):
+    """Terminal voltage ``U_oc - R_ref exp(E_a/R_g (1/T - 1/T_ref)) i`` written out here, the
+    pack at a different temperature in each drive (5..35 C), a slow OCV drift, noise 0.2 V."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n_drives):
+        t = np.arange(n, dtype=float)
+        i = np.repeat(rng.uniform(-60, 180, n // 20), 20)[:n] + rng.normal(0, 2, n)
+        temp = np.full(n, 5.0 + 10.0 * k) + 2.0 * t / n
+        factor = np.exp(ea / 8.314 * (1.0 / (temp + 273.0) - 1.0 / (25.0 + 273.0)))
+        u = 380.0 - 0.002 * t - r_ref * factor * i + rng.normal(0, 0.2, n)
+        out.append(DriveArrays(f"v{k}", t, np.zeros(n), np.zeros(n), np.zeros(n), current_A=i,
+                               voltage_V=u, temperature_C=np.round(temp)))  # fmt: skip
+    return out
+
+
+def test_resistance_and_activation_energy_recovered_from_current_steps():
+    from evtherm.identify.stages import fit_resistance
+
+    base = _base().with_values({"battery.resistance_ohm": 0.05,
+                                "battery.activation_energy_J_mol": 10000.0,
+                                "battery.reference_temperature_C": 25.0})  # fmt: skip
+    result = fit_resistance(_voltage_drives(0.08, 30000.0, seed=2), base)
+    assert result.info["converged"] and result.metrics["steps"] > 100
+    for key, truth in (("battery.resistance_ohm", 0.08),
+                       ("battery.activation_energy_J_mol", 30000.0)):  # fmt: skip
+        est, se = result.values[key], result.stderr[key]
+        assert abs(est - truth) < 4 * se, (key, est, truth, se)
+        assert se < 0.05 * truth
+    assert result.interval95["battery.resistance_ohm"][0] > 0
+
+
+def test_resistance_stage_skipped_with_the_reason_without_steps():
+    """A drive whose current never steps by 30 A within 1 s cannot give the resistance: the
+    stage is skipped with the reason (here the only stage: no set, a DataError naming it)."""
+    from evtherm.errors import DataError
+
+    drives = _voltage_drives(0.08, 30000.0, seed=3, n_drives=1)
+    d = drives[0]
+    d.current_A = np.full(len(d), 50.0) + np.sin(d.time_s / 100.0)
+    base = _base().with_values({"battery.resistance_ohm": 0.05})
+    with pytest.raises(DataError, match="resistance: resistance stage: only 0 current steps"):
+        identify(drives, base, free=["battery.resistance_ohm"], check=False)

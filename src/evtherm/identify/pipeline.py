@@ -26,6 +26,7 @@ from .data import DriveArrays, drive_arrays
 from .estimates import CORRELATION_WARNING, StageResult
 from .screen import Screening, screen_drive, thermal_pieces
 from .stages import (
+    ACTIVATION,
     BATTERY_KEYS,
     CAPACITY,
     CURRENT_KEYS,
@@ -37,11 +38,14 @@ from .stages import (
     MASS,
     PAPER_FREE,
     POSITIVE_KEYS,
+    R_BATT,
+    RESISTANCE_KEYS,
     ROLLING,
     VOLTAGE,
     fit_battery,
     fit_current,
     fit_force,
+    fit_resistance,
     fit_thermal_linear,
     fit_vehicle_current,
     fit_vehicle_losses,
@@ -153,7 +157,8 @@ def parse_free(text: str | Sequence[str] | None) -> list[str] | None:
         return None
     items = text.split(",") if isinstance(text, str) else list(text)
     keys = [k.strip() for k in items if k.strip()]
-    allowed = set(JOINT_KEYS) | set(KERNEL_KEYS) | set(BATTERY_KEYS) | set(LOSS_KEYS)
+    allowed = (set(JOINT_KEYS) | set(KERNEL_KEYS) | set(BATTERY_KEYS) | set(LOSS_KEYS)
+               | set(RESISTANCE_KEYS))  # fmt: skip
     for k in keys:
         split_key(k)  # unknown key: ParameterError with a suggestion
         if k not in allowed:
@@ -168,7 +173,9 @@ def default_free(params: Params) -> list[str]:
     """The default candidate free set for ``params`` (:data:`DEFAULT_FREE`).
 
     ``battery.voltage_V`` is left out when the set has a voltage curve (the constant is then
-    not used by the model). A set whose powertrain is the loss polynomial of issue 11
+    not used by the model); the battery resistance and its activation energy are candidates
+    when the set has a resistance (:func:`~evtherm.identify.stages.fit_resistance`). A set
+    whose powertrain is the loss polynomial of issue 11
     (:func:`~evtherm.identify.stages.loss_form`) has the loss stage's candidates instead of the
     paper's auxiliary current and efficiencies (:func:`~evtherm.identify.stages.
     loss_candidates`: the vehicle in its own form, c1, c2 and the constant load).
@@ -179,6 +186,8 @@ def default_free(params: Params) -> list[str]:
     if loss_form(params):
         keys = [k for k in keys if k not in (*CURRENT_KEYS, *FORCE_KEYS)]
         keys = loss_candidates(params) + keys
+    if params.battery.resistance_ohm > 0.0:
+        keys += list(RESISTANCE_KEYS)
     return keys
 
 
@@ -272,7 +281,7 @@ def not_identified(
         )
     # a positive quantity known to no better than its own size is not identified (for a signed
     # one such as the entropic coefficient or the heat offset, it is only compatible with zero)
-    positive = [k for k in names if k in POSITIVE_KEYS or k in LOSS_POSITIVE]
+    positive = [k for k in names if k in POSITIVE_KEYS or k in LOSS_POSITIVE or k == R_BATT]
     loose = max(positive, key=rel) if positive else None
     if loose is not None and rel(loose) > RELATIVE_ERROR_LIMIT and loose in ZERO_ALLOWED:
         return (
@@ -488,7 +497,8 @@ def identify(
         free = [k for k in free if k not in moved]
     vehicle_free = [k for k in FORCE_KEYS if k in free]
     current_free = [k for k in CURRENT_KEYS if k in free]
-    thermal_free = [k for k in KERNEL_KEYS if k in free]
+    # E_a is identified from the voltage (resistance stage); the thermal stage shares it
+    thermal_free = [k for k in KERNEL_KEYS if k in free and k != ACTIVATION]
     with_force = [d for d in arrays if d.has("force_N")]
     with_current = [d for d in arrays if d.has("current_A")]
 
@@ -611,6 +621,28 @@ def identify(
             apply(fit_battery(common, current, usable_keys), common)
         else:
             out.skipped["battery"] = "the drives lack a usable current_A with soc_pct or voltage_V"
+
+    resistance_free = [k for k in RESISTANCE_KEYS if k in free]
+    if resistance_free:
+        needs = ("current_A", "voltage_V")
+        if ACTIVATION in resistance_free:
+            needs += ("temperature_C",)
+        pool = usable("resistance", [d for d in arrays if d.has(*needs)], *needs)
+        if not pool:
+            out.skipped["resistance"] = f"no drive has usable {', '.join(needs)} channels"
+        else:
+            say(f"resistance: {', '.join(resistance_free)} from the current steps of "
+                f"{len(pool)} drive(s)")  # fmt: skip
+            try:
+                stage, current = _prune(
+                    lambda f, p: fit_resistance(pool, p, f, bounds), resistance_free, prune,
+                    out, current,
+                )  # fmt: skip
+            except InputError as exc:
+                out.skipped["resistance"] = str(exc)
+            else:
+                if stage is not None:
+                    apply(stage, pool)
 
     if thermal_free or heating_input:
         with_temp = [d for d in arrays if d.has("temperature_C", "current_A")]

@@ -26,6 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy import optimize
 
+from ..constants import GAS_CONSTANT_J_MOL_K as GAS_CONSTANT
 from ..constants import KELVIN_OFFSET
 from ..errors import InputError
 from ..params import Params
@@ -1276,4 +1277,154 @@ def fit_vehicle_losses(
          "loss": loss, "log_coordinates": [k for k, f in zip(free, is_log, strict=True) if f],
          "at_bound": at_bound},
         _series(drives, segments, current, model_i),
+    )  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------------
+# Battery resistance and its temperature dependence from the voltage response (issue 11 terms)
+
+R_BATT = "battery.resistance_ohm"
+RESISTANCE_KEYS = (R_BATT, ACTIVATION)
+#: A current step worth reading the resistance from [A] (between samples 1 s apart).
+STEP_A = 30.0
+#: Spacing of the samples whose differences are the steps [s].
+STEP_EVERY_S = 1.0
+#: Fewest steps a resistance fit needs.
+MIN_STEPS = 20
+DEFAULT_BOUNDS.update({R_BATT: (0.0, 10.0)})
+LOG_FLOOR.update({R_BATT: 1e-6})
+START_IF_ZERO.update({R_BATT: 0.05})
+
+
+def current_steps(drives: Sequence[DriveArrays], every_s: float = STEP_EVERY_S,
+                  step_A: float = STEP_A) -> dict:  # fmt: skip
+    """The current steps of every drive: samples ``every_s`` apart whose current changes by more
+    than ``step_A``; the change of current and voltage and the temperature at the step.
+
+    Over a step that short the open-circuit voltage does not move (the SOC changes by a
+    hundredth of a per cent), so ``dV = -R(T) dI``: the pack resistance at the time scale of
+    the step, the one the engine's terminal voltage ``U_oc - R(T) i`` uses.
+    """
+    d_i, d_v, temp, seg, start = [], [], [], [], 0
+    for d in drives:
+        obs, _ = observation_rows(d.time_s, [slice(0, len(d))], every_s)
+        i, v = d.current_A[obs], d.voltage_V[obs]
+        t = d.temperature_C[obs] if d.temperature_C is not None else np.full(obs.size, np.nan)
+        di, dv = np.diff(i), np.diff(v)
+        keep = np.abs(di) > step_A
+        d_i.append(di[keep])
+        d_v.append(dv[keep])
+        temp.append(0.5 * (t[:-1] + t[1:])[keep])
+        seg.append(slice(start, start + int(keep.sum())))
+        start += int(keep.sum())
+    return {"d_i": np.concatenate(d_i), "d_v": np.concatenate(d_v),
+            "temperature_C": np.concatenate(temp), "segments": seg}  # fmt: skip
+
+
+def fit_resistance(
+    drives: Sequence[DriveArrays],
+    params: Params,
+    free: Sequence[str] = RESISTANCE_KEYS,
+    bounds: dict | None = None,
+) -> StageResult:
+    """The pack resistance at ``T_ref`` and its activation energy from current steps.
+
+    Parameters
+    ----------
+    drives : sequence of DriveArrays
+        Drives with ``current_A`` and ``voltage_V`` (and ``temperature_C`` for ``E_a``).
+    params : Params
+        Base set (start values, ``battery.reference_temperature_C``).
+    free : sequence of str, optional
+        Among ``battery.resistance_ohm`` (``R_ref``) and ``battery.activation_energy_J_mol``.
+
+    Returns
+    -------
+    StageResult
+        Stage ``"resistance"``, fitted to the voltage change over the steps [V].
+
+    Notes
+    -----
+    ``dV_k = -R_ref exp(E_a/R_g (1/T_k - 1/T_ref)) dI_k`` (:func:`current_steps`), nonlinear
+    least squares with ``R_ref`` in log space; the factor is the one the engine applies to both
+    resistances (model notes, "Beyond the paper"), at the measured pack temperature.
+    """
+    require(drives, ["current_A", "voltage_V"], "resistance")
+    free = [k for k in RESISTANCE_KEYS if k in free]
+    if ACTIVATION in free:
+        require(drives, ["temperature_C"], "resistance")
+    if not free:
+        raise InputError("resistance stage: no free parameter")
+    steps = current_steps(drives)
+    n = steps["d_i"].size
+    if n < MIN_STEPS:
+        raise InputError(
+            f"resistance stage: only {n} current steps of more than {STEP_A:g} A within "
+            f"{STEP_EVERY_S:g} s (needs {MIN_STEPS})"
+        )
+    d_i, d_v, temp = steps["d_i"], steps["d_v"], steps["temperature_C"]
+    kelvin = temp + KELVIN_OFFSET
+    inv_ref = 1.0 / (params.battery.reference_temperature_C + KELVIN_OFFSET)
+    x_t = np.where(np.isfinite(kelvin), 1.0 / kelvin - inv_ref, 0.0)
+    base = {
+        R_BATT: params.battery.resistance_ohm,
+        ACTIVATION: params.battery.activation_energy_J_mol,
+    }
+    lo, hi = bounds_for(free, bounds)
+    x0, xlo, xhi, is_log = fit_coordinates(
+        free, [base[k] for k in free], lo, hi, positive=(R_BATT,)
+    )
+    scale = np.where(is_log, 1.0, np.maximum(np.abs(x0), 1e3))
+
+    def unpack(x):
+        p = dict(base)
+        p.update(zip(free, from_fit_coordinates(x, is_log), strict=True))
+        return p
+
+    def model(x):
+        p = unpack(x)
+        factor = np.exp(p[ACTIVATION] / GAS_CONSTANT * x_t)
+        return p, factor, -p[R_BATT] * factor * d_i
+
+    def residual(x):
+        return model(x)[-1] - d_v
+
+    def jacobian(x):
+        p, factor, dv = model(x)
+        cols = []
+        for j, k in enumerate(free):
+            if k == R_BATT:
+                col = -factor * d_i
+                cols.append(col * p[k] if is_log[j] else col)
+            else:
+                cols.append(dv * x_t / GAS_CONSTANT)
+        return np.column_stack(cols)
+
+    res = optimize.least_squares(residual, x0, jac=jacobian, bounds=(xlo, xhi), x_scale=scale,
+                                 method="trf")  # fmt: skip
+    J = jacobian(res.x)
+    cov, info = covariance(J, res.fun, steps["segments"])
+    stderr, interval, corr = summarise_uncertainty(free, res.x, cov, info["dof"], is_log)
+    warns = identifiability_warnings(free, corr, info["rank"], "resistance")
+    at_bound = [k for k, x, a, b in zip(free, res.x, xlo, xhi, strict=True)
+                if np.isclose(x, a, rtol=1e-6, atol=1e-9) or np.isclose(x, b, rtol=1e-6,
+                                                                     atol=1e-9)]  # fmt: skip
+    warns += [f"resistance: {k} is held at a bound" for k in at_bound]
+    values = from_fit_coordinates(res.x, is_log)
+    model_v = d_v + res.fun
+    metrics = channel_metrics(d_v, model_v) | {"channel": "voltage step", "unit": "V"}
+    metrics["per_drive"] = {
+        d.name: channel_metrics(d_v[s], model_v[s])
+        for d, s in zip(drives, steps["segments"], strict=True)
+        if s.stop > s.start
+    }
+    metrics.update({k: info[k] for k in ("autocorrelation_factor", "condition")})
+    metrics["steps"] = int(n)
+    fixed = {k: base[k] for k in RESISTANCE_KEYS if k not in free}
+    return StageResult(
+        "resistance", {k: float(v) for k, v in zip(free, values, strict=True)}, stderr,
+        interval, corr, free, fixed, metrics, warns,
+        {"iterations": int(res.nfev), "converged": bool(res.success), "message": res.message,
+         "at_bound": at_bound, "step_A": STEP_A, "step_every_s": STEP_EVERY_S},
+        None,
     )  # fmt: skip
