@@ -313,7 +313,8 @@ def test_identify_pipeline_runs_the_stages_the_channels_allow():
     for d in drives:
         d.force_N = None
     ident = identify(drives, BASE)
-    assert [s.stage for s in ident.stages] == ["vehicle+current", "thermal"]
+    # the voltage channel and the set's battery resistance let the resistance stage run too
+    assert [s.stage for s in ident.stages] == ["vehicle+current", "resistance", "thermal"]
     assert "vehicle.mass_kg" not in ident.stages[0].names  # imposed without a force channel
     assert any("mass" in n for n in ident.notes)
     src = ident.params.sources["thermal.conductance_W_K"]
