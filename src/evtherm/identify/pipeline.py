@@ -626,7 +626,13 @@ def identify(
     if resistance_free:
         needs = ("current_A", "voltage_V")
         if ACTIVATION in resistance_free:
-            needs += ("temperature_C",)
+            if not any(d.has("temperature_C") for d in arrays) and R_BATT in resistance_free:
+                resistance_free.remove(ACTIVATION)
+                why = "no drive has a temperature channel (the resistance stage fits R_ref alone)"
+                out.fixed_by_data[ACTIVATION] = why
+                out.notes.append(f"{ACTIVATION} kept at {params.get(ACTIVATION):g}: {why}")
+            else:
+                needs += ("temperature_C",)
         pool = usable("resistance", [d for d in arrays if d.has(*needs)], *needs)
         if not pool:
             out.skipped["resistance"] = f"no drive has usable {', '.join(needs)} channels"

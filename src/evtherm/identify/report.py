@@ -34,6 +34,7 @@ _UNITS = {
     "thermal.heat_capacity_J_K": "J/K",
     "battery.capacity_Ah": "Ah",
     "battery.activation_energy_J_mol": "J/mol",
+    "battery.resistance_ohm": "ohm",
     "vehicle.road_load_A_N": "N",
     "vehicle.road_load_B_N_per_mps": "N/(m/s)",
     "vehicle.road_load_C_N_per_mps2": "N/(m/s)^2",
