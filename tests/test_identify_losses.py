@@ -33,10 +33,17 @@ def _speed(n, seed):
     return t, np.clip(v, 0, None) * stops
 
 
-def _current(t, v, grade, values, road=False):
-    """i = (P_w + c1|P_w| + c2 P_w^2 + P_acc)/U, efficiencies 1 (the pure loss polynomial)."""
+def _current(t, v, grade, values, road=False, interval=False):
+    """i = (P_w + c1|P_w| + c2 P_w^2 + P_acc)/U, efficiencies 1 (the pure loss polynomial).
+
+    Rows: the paper's sample speed and backward difference (Eq. 15), or with ``interval`` the
+    mean speed and slope of the interval ``[t_j, t_j+1]`` (the last row: V_n, no slope)."""
     a = np.zeros_like(v)
-    a[1:] = np.diff(v) / np.diff(t)  # Eq. 15, backward difference
+    if interval:
+        a[:-1] = np.diff(v) / np.diff(t)
+        v = np.concatenate([0.5 * (v[:-1] + v[1:]), v[-1:]])
+    else:
+        a[1:] = np.diff(v) / np.diff(t)  # Eq. 15, backward difference
     m = values["vehicle.mass_kg"]
     alpha = np.arctan(grade)
     moving = v > 0
@@ -56,13 +63,13 @@ def _current(t, v, grade, values, road=False):
     return p / VOLT, a
 
 
-def _drives(values, road=False, noise_A=3.0, seed=0, n_drives=3, n=4000):
+def _drives(values, road=False, noise_A=3.0, seed=0, n_drives=3, n=4000, interval=False):
     rng = np.random.default_rng(seed)
     out = []
     for k in range(n_drives):
         t, v = _speed(n, k + 1)
         grade = 0.03 * np.sin(2 * np.pi * t / (900 + 100 * k))
-        i, a = _current(t, v, grade, values, road)
+        i, a = _current(t, v, grade, values, road, interval)
         out.append(DriveArrays(f"d{k}", t, v, a, grade, current_A=i + rng.normal(0, noise_A, n),
                                voltage_V=np.full(n, VOLT)))  # fmt: skip
     return out
@@ -71,7 +78,8 @@ def _drives(values, road=False, noise_A=3.0, seed=0, n_drives=3, n=4000):
 def _base(road=False):
     values = {"vehicle.rotating_mass_factor": K_ROT, "vehicle.gravity_m_s2": G,
               "vehicle.frontal_area_m2": AREA, "vehicle.air_density_kg_m3": RHO,
-              "vehicle.air_density_from_ambient": 0.0, "powertrain.efficiency_drive": 1.0,
+              "vehicle.air_density_from_ambient": 0.0, "vehicle.interval_speed": 0.0,
+              "powertrain.efficiency_drive": 1.0,
               "powertrain.efficiency_regen": 1.0, "powertrain.aux_current_A": 0.0,
               "powertrain.loss_noload_W": 0.0,
               # start values away from the truth
@@ -98,6 +106,21 @@ def test_package_power_model_matches_the_formula_written_here():
     drives = _drives(values, road=True, noise_A=0.0)
     got = model_power_current(drives, road)
     np.testing.assert_allclose(got, np.concatenate([d.current_A for d in drives]), atol=1e-9)
+
+
+def test_power_model_follows_the_interval_rows_of_the_set():
+    """With vehicle.interval_speed = 1 the stage's rows are the interval's, as the engine's."""
+    truth = _base().with_values({**TRUTH, "vehicle.interval_speed": 1.0})
+    drives = _drives(TRUTH, noise_A=0.0, interval=True)
+    got = model_power_current(drives, truth)
+    np.testing.assert_allclose(got, np.concatenate([d.current_A for d in drives]), atol=1e-9)
+    paper = model_power_current(drives, truth.with_values({"vehicle.interval_speed": 0.0}))
+    assert np.max(np.abs(paper - got)) > 1.0  # the conventions differ by amps here
+    result = fit_vehicle_losses(_drives(TRUTH, seed=12, interval=True), truth.with_values(
+        {"vehicle.mass_kg": 1300.0, "powertrain.loss_linear": 0.05}))  # fmt: skip
+    for key in ("vehicle.mass_kg", "powertrain.loss_linear"):
+        est, se = result.values[key], result.stderr[key]
+        assert abs(est - TRUTH[key]) < 4 * se, (key, est, se)
 
 
 @pytest.mark.parametrize("road", [False, True])

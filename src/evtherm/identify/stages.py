@@ -238,6 +238,17 @@ def _per_drive(segments: list[slice], drives: Sequence[DriveArrays], measured, m
     }
 
 
+def row_motion(drives: Sequence[DriveArrays], params: Params) -> tuple[np.ndarray, np.ndarray]:
+    """Row speed and acceleration over all drives in the set's convention, as the engine runs
+    them (:func:`evtherm.vehicle.step_motion`: the paper's sample speed and backward
+    difference, or with ``vehicle.interval_speed = 1`` the interval's mean speed and slope)."""
+    from ..vehicle import step_motion
+
+    interval = bool(params.vehicle.interval_speed)
+    parts = [step_motion(d.time_s, d.speed_mps, interval) for d in drives]
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
 # --------------------------------------------------------------------------------------------
 # Stage 1: force
 
@@ -259,8 +270,7 @@ def force_regressors(
         Speed [m/s].
     """
     veh = params.vehicle
-    a, _ = concat(drives, "accel_mps2")
-    v, _ = concat(drives, "speed_mps")
+    v, a = row_motion(drives, params)
     grade, _ = concat(drives, "grade")
     alpha = np.arctan(grade)
     x_mass = veh.rotating_mass_factor * a + veh.gravity_m_s2 * np.sin(alpha)
@@ -409,7 +419,7 @@ def current_regressors(
     drives: Sequence[DriveArrays], params: Params, force_N: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(F*V/U)[F>0]``, ``(F*V/U)[F<0]`` [A] and the auxiliary current ``P_aux/U`` [A]."""
-    v, _ = concat(drives, "speed_mps")
+    v, _ = row_motion(drives, params)
     u = _voltage(drives, params)
     wheel_current = force_N * v / u
     drive_part = np.where(force_N > 0, wheel_current, 0.0)
@@ -1053,8 +1063,7 @@ def loss_model(drives: Sequence[DriveArrays], params: Params):
     ``x_a`` (1 while moving), ``x_b`` (``V``), ``x_c`` (``V|V| rho/rho_ref``).
     """
     veh = params.vehicle
-    a, _ = concat(drives, "accel_mps2")
-    v, _ = concat(drives, "speed_mps")
+    v, a = row_motion(drives, params)
     grade, _ = concat(drives, "grade")
     alpha = np.arctan(grade)
     rho = _air_density(drives, params)
@@ -1086,7 +1095,7 @@ def model_power_current(drives: Sequence[DriveArrays], params: Params) -> np.nda
     from ..vehicle import vehicle_force
 
     pieces = loss_model(drives, params)
-    a, _ = concat(drives, "accel_mps2")
+    _, a = row_motion(drives, params)
     grade, _ = concat(drives, "grade")
     force = vehicle_force(params.vehicle, pieces["v"], a, grade, 0.0, pieces["rho"])
     pt = params.powertrain
