@@ -18,6 +18,7 @@ A compile that takes longer than a second prints one line on stderr when it is a
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import sys
 import threading
@@ -153,6 +154,10 @@ class _FirstCall:
             timer.start()
         start = time.perf_counter()
         try:
+            # one process compiles, the others wait and load its machine code from the cache
+            # (xdist workers, a sweep's worker processes, two commands started together)
+            with compile_lock(self.dispatcher):
+                _compile_for(self.dispatcher, args)
             result = self.dispatcher(*args)
         finally:
             if timer is not None:
@@ -161,6 +166,39 @@ class _FirstCall:
         _ready[(self.name, True)] = self.dispatcher
         self.done = True
         return result
+
+
+def _compile_for(dispatcher, args) -> None:
+    """Compile (or load from the cache) the version of ``dispatcher`` for ``args``, unrun."""
+    try:
+        dispatcher.compile(tuple(dispatcher.typeof_pyval(a) for a in args))
+    except Exception:  # the call that follows compiles again and raises what is wrong
+        pass
+
+
+@contextlib.contextmanager
+def compile_lock(dispatcher):
+    """An inter-process lock per kernel and cache folder while its first call compiles.
+
+    Two processes that start cold would each compile the kernel (the batch kernel takes about
+    80 s of CPU); with the lock the second waits and loads the first one's machine code from
+    numba's cache. No lock where ``fcntl`` is missing (Windows) or the folder is not writable.
+    """
+    try:
+        import fcntl
+
+        folder = Path(dispatcher._cache.cache_path)
+        folder.mkdir(parents=True, exist_ok=True)
+        handle = open(folder / f"{dispatcher.py_func.__qualname__}.evtherm-lock", "a")
+    except (ImportError, OSError, AttributeError):
+        yield
+        return
+    with handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def _terminal() -> bool:
