@@ -1,7 +1,9 @@
 """Every BMW i3 trip and every dynamometer workbook in ../shared/data loads and makes sense.
 
-Skipped when the shared data are absent. The workbooks take about 15 s to read, so each data
-set is loaded once per module.
+Skipped when the shared data are absent. The workbooks take about 15 s to read (about 45 s on
+a cold CI machine), so each data set is loaded once per module, and the default run reads one
+workbook of each kind (:data:`DYNO_DEFAULT`); ``EVTHERM_DEEP=1`` reads all 17 and checks the
+campaign as a whole.
 """
 
 from __future__ import annotations
@@ -14,23 +16,28 @@ import numpy as np
 import pytest
 
 from datapaths import SHARED_DATA
+from deep import DEEP
 from evtherm.io import detect_format, load_drives, resample
 
 DATA = SHARED_DATA
 I3_DIR = DATA / "bmw-i3-tum"
 DYNO_DIR = DATA / "bev-dyno" / "UDDS_HWY_US06_NYCC_CSS"
 
+#: The workbooks the default run reads: the two UDDS runs with duplicated channels, and one
+#: each of the constant-speed, US06, highway and NYCC tests.
+DYNO_DEFAULT = ["01_UDDS 01", "02_UDDS 02", "03_CS_50 01", "06_US06 1", "07_HWYFET 1", "10_NYCC 1"]
+
 #: Distance of each schedule [km] (FASTSim cycles in ../shared/data/cycles; NYCC published).
 CYCLE_KM = {"UDDS": 11.99, "HWY": 16.51, "US06": 12.89, "NYCC": 1.90}
 
 
-def _load_dir(directory: Path):
+def _load_dir(directory: Path, names: list[str] | None = None):
     if not directory.is_dir():
         pytest.skip(f"shared data not found at {directory} (expected ../shared/data)")
     start = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        drives = load_drives(directory)
+        drives = load_drives(directory if names is None else _dyno_files(names))
     return drives, [str(w.message) for w in caught], time.perf_counter() - start
 
 
@@ -39,9 +46,14 @@ def i3():
     return _load_dir(I3_DIR)
 
 
+def _dyno_files(names=None):
+    files = sorted(DYNO_DIR.glob("*.xlsx"))
+    return files if names is None else [f for f in files if f.stem in names]
+
+
 @pytest.fixture(scope="module")
 def dyno():
-    return _load_dir(DYNO_DIR)
+    return _load_dir(DYNO_DIR, None if DEEP else DYNO_DEFAULT)
 
 
 def test_i3_every_trip(i3):
@@ -121,8 +133,9 @@ def test_i3_resample_to_1hz(i3):
 
 def test_dyno_every_workbook(dyno):
     drives, caught, _ = dyno
-    files = sorted(DYNO_DIR.glob("*.xlsx"))
-    assert len(drives) == len(files) > 0
+    files = _dyno_files(None if DEEP else DYNO_DEFAULT)
+    assert len(drives) == len(files) == (17 if DEEP else len(DYNO_DEFAULT))
+    assert {d.meta["test"] for d in drives} == {"UDDS", "HWY", "US06", "NYCC", "constant speed"}
     for d in drives:
         assert d.format == "bev-dyno"
         assert d.has(
@@ -149,6 +162,7 @@ def test_dyno_every_workbook(dyno):
             ), d.name
 
 
+@pytest.mark.deep
 def test_dyno_campaign_matches_paper_test(dyno):
     drives, _, _ = dyno
     tests = [d.meta["test"] for d in drives]
