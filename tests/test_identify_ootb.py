@@ -126,14 +126,14 @@ def _arrays(clean, rng, i_noise=2.0, t_noise=0.05):
 FREE = [*TRUE_VEHICLE, *TRUE_THERMAL]
 
 
-def test_recovered_within_intervals_and_coverage_over_50_noise_draws():
-    """95 % intervals cover the truth in 88-99 % of 50 seeded draws x 8 parameters; none
-    reaches zero for a positive parameter."""
+def _coverage(draws: int) -> float:
+    """Share of 95 % intervals that cover the truth over ``draws`` seeded draws x 8 parameters;
+    asserts that no interval of a positive parameter reaches zero."""
     clean = _clean_drives()
     base = _base()
     truth = {**TRUE_VEHICLE, **TRUE_THERMAL}
     hits, total = 0, 0
-    for seed in range(50):
+    for seed in range(draws):
         ident = identify(_arrays(clean, np.random.default_rng(100 + seed)), base, free=FREE,
                          check=False)  # fmt: skip
         for stage in ident.stages:
@@ -145,8 +145,21 @@ def test_recovered_within_intervals_and_coverage_over_50_noise_draws():
                 total += 1
                 if key != "thermal.heat_offset_W":
                     assert lo > 0, (key, lo)
-    assert total == 50 * len(truth)
-    coverage = hits / total
+    assert total == draws * len(truth)
+    return hits / total
+
+
+def test_intervals_cover_the_truth_over_12_noise_draws():
+    """The default run's version of the 50-draw check: 96 intervals, at most 14 miss (a 95 %
+    interval misses about 5; intervals too narrow by half would miss about 30)."""
+    assert _coverage(12) >= 0.85
+
+
+@pytest.mark.deep
+def test_recovered_within_intervals_and_coverage_over_50_noise_draws():
+    """95 % intervals cover the truth in 88-99 % of 50 seeded draws x 8 parameters; none
+    reaches zero for a positive parameter."""
+    coverage = _coverage(50)
     assert 0.88 <= coverage <= 0.99, coverage
 
 
