@@ -6,6 +6,11 @@
 repeats the loop's arithmetic operation for operation), including the rare paths: runs that
 stop early, infeasible demands (stopped, or clipped), BTMS switching, voltage tables, and a
 step with ``|eta*dt|`` beyond the series of the exact step.
+
+The per-run kernel is compiled for these tests alone (about 45 s of CPU on a cold cache), so
+the to-the-bit comparisons run in the deep profile (``EVTHERM_DEEP=1``); the default run holds
+the lanes to :func:`evtherm.simulate` (the one-run kernel, compiled for the rest of the suite
+anyway) on the same rare paths, to 1e-12.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ import numpy as np
 import pytest
 
 from evtherm import engine as core
-from evtherm import simulate
+from evtherm import simulate, simulate_batch
 from evtherm.batch import _run, pack_drives, pack_params
 from evtherm.cycles import Cycle, constant_speed, segments, sinusoid
 from test_batch import TABLE, base_params, hilly
@@ -36,9 +41,9 @@ RESPONSES = {
 }
 
 
-def mixed_params():
+def mixed_sets():
     leaf = base_params()
-    sets = [
+    return [
         leaf,
         leaf.replace(**{"battery.voltage_curve": TABLE, "battery.resistance_ohm": 0.1}),
         leaf.replace(**{"battery.resistance_ohm": 2.5}),  # infeasible at high speed
@@ -72,6 +77,10 @@ def mixed_params():
             },
         ),  # fmt: skip
     ]
+
+
+def mixed_params():
+    sets = mixed_sets()
     packed = pack_params(sets).take(np.arange(150) % len(sets))  # more runs than LANES
     rng = np.random.default_rng(3)
     packed.scalars[:, core.P_UA] *= rng.uniform(0.5, 2.0, len(packed))
@@ -91,6 +100,7 @@ def assert_identical(a, b):
             np.testing.assert_array_equal(a.histories[name], b.histories[name], err_msg=name)
 
 
+@pytest.mark.deep
 @pytest.mark.parametrize("integrator", ["exact", "euler"])
 @pytest.mark.parametrize("on_infeasible", ["stop", "clip"])
 def test_lanes_equal_runs_to_the_bit(integrator, on_infeasible):
@@ -108,6 +118,7 @@ def test_lanes_equal_runs_to_the_bit(integrator, on_infeasible):
     assert (lanes.summary["regen_limited_s"] > 0).any()
 
 
+@pytest.mark.deep
 def test_lanes_full_histories_and_floor_without_stop():
     # one full block and a partial one (not 150 runs on a 20000 s drive: the two full
     # histories of that took 2.3 GB); every run still passes the floor on the long drive
@@ -125,6 +136,7 @@ def test_lanes_full_histories_and_floor_without_stop():
         assert soc[-1] < 0.0 < soc[0]  # ran on past the floor
 
 
+@pytest.mark.deep
 def test_lanes_large_eta_dt_takes_expm1():
     """Ten-minute samples and a strong conductance: |eta*dt| > 0.05, the expm1 branch."""
     t = np.arange(0.0, 6 * 3600.0, 600.0)
@@ -143,6 +155,7 @@ def test_lanes_large_eta_dt_takes_expm1():
     np.testing.assert_allclose(lanes.timeseries(69)["temperature_C"], expected, rtol=1e-12)
 
 
+@pytest.mark.deep
 def test_lanes_drive_from_current():
     t = np.arange(0.0, 900.0)
     cyc = Cycle(
@@ -159,3 +172,82 @@ def test_lanes_drive_from_current():
         _run(packed, drives, layout="lanes", drive_from="current", outputs="full"),
         _run(packed, drives, layout="runs", drive_from="current", outputs="full"),
     )
+
+
+# -- the default run: the lanes against simulate on the same rare paths -----------------------
+def _simulate_summaries_agree(result, sets, drives, soc0, **options):
+    seen = {}
+    for r, (k, d) in enumerate(zip(result.run_param, result.run_drive, strict=True)):
+        key = (k % len(sets), soc0[k], d)
+        if key in seen:
+            continue
+        seen[key] = True
+        run = simulate(drives[d], sets[key[0]], soc0_pct=soc0[k], **options)
+        expected = run.summary
+        row = result.summary.iloc[r]
+        assert row["rows"] == len(run.timeseries), key
+        for name in ("status", "soc_final_pct", "temperature_final_C", "energy_kWh",
+                     "charge_Ah", "trace_miss_s", "regen_limited_s", "current_max_A"):  # fmt: skip
+            got, want = row[name], expected[name]
+            if isinstance(want, str):
+                assert got == want, (key, name)
+            else:
+                assert float(got) == pytest.approx(want, rel=1e-12, abs=1e-12), (key, name)
+    return len(seen)
+
+
+@pytest.mark.parametrize(("integrator", "on_infeasible"), [("exact", "stop"), ("euler", "clip")])
+def test_lanes_equal_simulate_on_stops_limits_and_floors(integrator, on_infeasible):
+    sets = mixed_sets()
+    fast = segments([(0, 130, 25), (130, 130, 600)], name="fast")
+    drives = [sinusoid(duration_s=900.0), hilly(), fast, constant_speed(100.0, 20000.0)]
+    plist = [sets[r % len(sets)] for r in range(70)]  # more runs than LANES
+    soc0 = [9.0 if r % 3 == 0 else 90.0 for r in range(70)]  # some reach the floor
+    options = dict(integrator=integrator, on_infeasible=on_infeasible)
+    result = simulate_batch(drives, plist, soc0_pct=soc0, **options)
+    status = set(result.summary["status"])
+    assert "soc-floor" in status and "voltage-cutoff" in status
+    assert ("infeasible" in status) == (on_infeasible == "stop")
+    assert (result.summary["trace_miss_s"] > 0).any()
+    assert (result.summary["regen_limited_s"] > 0).any()
+    assert _simulate_summaries_agree(result, sets, drives, soc0, **options) == 2 * 7 * 4
+
+
+def test_lanes_histories_equal_simulate_past_the_floor_with_expm1_and_measured_current():
+    # a floor passed without stopping (long drive), |eta*dt| beyond the series (ten-minute
+    # samples), a measured current: histories of the lanes against simulate
+    sets = mixed_sets()
+    t = np.arange(0.0, 6 * 3600.0, 600.0)
+    sparse = Cycle(t, 10.0 + 5.0 * np.sin(t / 3000.0), name="sparse")
+    strong = base_params().replace(
+        **{"thermal.conductance_W_K": 400.0, "thermal.heat_capacity_J_K": 400000.0}
+    )
+    assert 400.0 / 400000.0 * 600.0 > core.PHI_SERIES_LIMIT
+    plist = [*(sets[r % len(sets)] for r in range(66)), strong]
+    drives = [hilly(), constant_speed(100.0, 3000.0), sparse]
+    result = simulate_batch(drives, plist, outputs="full", soc0_pct=12.0, stop_at_floor=False)
+    for r, (k, d) in enumerate(zip(result.run_param, result.run_drive, strict=True)):
+        if k not in (0, 2, 3, 5, 6, 66):
+            continue
+        ts = simulate(drives[d], plist[k], soc0_pct=12.0, stop_at_floor=False).timeseries
+        got = result.timeseries(r)
+        for column in ("current_A", "voltage_V", "temperature_C", "soc_pct", "energy_Wh"):
+            np.testing.assert_allclose(got[column], ts[column], rtol=1e-12, atol=1e-12,
+                                       err_msg=f"{column} run {r}")  # fmt: skip
+    long_runs = np.flatnonzero(result.summary.index.get_level_values("drive") == "constant-100kmh")
+    soc = result.timeseries(int(long_runs[0]))["soc_pct"].to_numpy()
+    assert soc[-1] < 0.0 < soc[0]  # ran on past the floor
+    t = np.arange(0.0, 900.0)
+    measured = Cycle(
+        t,
+        np.full(t.size, 15.0),
+        name="measured",
+        current_A=40.0 + 30.0 * np.sin(t / 50.0),
+        ambient_C=18.0 + 0.01 * t,
+    )
+    plist = [base_params().replace(**{"thermal.heat_capacity_J_K": c})
+             for c in np.linspace(1e5, 3e5, 65)]  # fmt: skip
+    result = simulate_batch([measured], plist, drive_from="current", outputs="full")
+    for k in (0, 32, 64):
+        want = simulate(measured, plist[k], drive_from="current").timeseries["temperature_C"]
+        np.testing.assert_allclose(result.timeseries(k)["temperature_C"], want, rtol=1e-12)
