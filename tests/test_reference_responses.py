@@ -241,6 +241,11 @@ ALONE = {
                         "battery.discharge_limit_cold_fraction": 0.6},
 }  # fmt: skip
 ALONE["all"] = {k: v for values in ALONE.values() for k, v in values.items()}
+# the road-load form: its C term scales with the density of the ambient (C_ref*rho/rho_ref)
+ALONE["air_density_road_load"] = {
+    **ALONE["air_density"], "vehicle.road_load_A_N": 130.0,
+    "vehicle.road_load_B_N_per_mps": 1.5, "vehicle.road_load_C_N_per_mps2": 0.45,
+}  # fmt: skip
 
 
 def _force_params(p, rho):
@@ -268,14 +273,15 @@ def test_each_response_in_a_whole_run_row_by_row(case):
     cyc = _hills()
     ambient = 4.0
     res = simulate(cyc, p, ambient_C=ambient, t0_C=-2.0, soc0_pct=88.0)
-    ts = res.timeseries
     assert res.status == "complete"
+    ts = {name: column.to_numpy() for name, column in res.timeseries.items()}
     b, th, pt, veh = p.battery, p.thermal, p.powertrain, p.vehicle
     t = cyc.time_s
     accel = np.concatenate([[0.0], np.diff(cyc.speed_mps) / np.diff(t)])  # Eq. 15
     hits = {"regen": 0, "miss": 0}
-    for j in range(len(ts)):
-        temp, soc = float(ts["temperature_C"].iloc[j]), float(ts["soc_pct"].iloc[j])
+    rows = len(ts["time_s"])
+    for j in range(rows):
+        temp, soc = float(ts["temperature_C"][j]), float(ts["soc_pct"][j])
         factor = ref.arrhenius(temp, b.activation_energy_J_mol, b.reference_temperature_C)
         r, r_heat = b.resistance_ohm * factor, th.resistance_ohm * factor
         u_oc = 330.0 + 0.7 * soc
@@ -310,7 +316,7 @@ def test_each_response_in_a_whole_run_row_by_row(case):
         i, regen, miss = ref.limited_current(i, u_oc, r, chg, dis)
         hits["regen"] += regen
         hits["miss"] += miss
-        row = ts.iloc[j]
+        row = {name: column[j] for name, column in ts.items()}
         where = f"{case}, row {j}"
         assert row["force_N"] == pytest.approx(force, rel=1e-11, abs=1e-8), where
         assert row["air_density_kg_m3"] == pytest.approx(rho, rel=1e-13), where
@@ -318,7 +324,7 @@ def test_each_response_in_a_whole_run_row_by_row(case):
         assert row["current_A"] == pytest.approx(i, rel=1e-10, abs=1e-9), where
         assert row["voltage_V"] == pytest.approx(u_oc - r * i, rel=1e-12), where
         assert (row["regen_limited"], row["trace_miss"]) == (int(regen), int(miss)), where
-        if j + 1 < len(ts):
+        if j + 1 < rows:
             # the heat balance of Eq. 1-6 with the Arrhenius factor on the ohmic heat, by the
             # reference's exact step over [t_j, t_j+1]
             c_th = th.heat_capacity_J_K
@@ -327,7 +333,7 @@ def test_each_response_in_a_whole_run_row_by_row(case):
             eta = (ua - ce * i) / c_th
             dt = float(t[j + 1] - t[j])
             want = refm.exact_step(temp, tau, eta, dt)
-            assert ts["temperature_C"].iloc[j + 1] == pytest.approx(want, rel=0, abs=1e-9), where
+            assert ts["temperature_C"][j + 1] == pytest.approx(want, rel=0, abs=1e-9), where
     if case in ("charge_limit", "all"):
         assert hits["regen"] > 5, hits  # the limit acts in this run
     if case in ("discharge_limit", "all"):
