@@ -487,7 +487,7 @@ MUTANTS = [
       "            i = current_A[max(jp - 1, 0)]\n", "one-sample lag of the current"),
     m("I02", "identify", IDENT, "ua * ambient_C[jp], heat_gain", "ua * ambient_C[j], heat_gain",
       "ambient taken from the right sample"),
-    m("I03", "identify", IDENT, "heat_gain * heat_W[jp], r,", "heat_W[jp], r,",
+    m("I03", "identify", IDENT, "heat_gain * heat_W[jp], r * factor,", "heat_W[jp], r * factor,",
       "heater gain ignored"),
     m("I04", "identify", IDENT, "            dt = time_s[j] - time_s[jp]\n",
       "            dt = 1.0\n", "unit step assumed"),
