@@ -16,7 +16,9 @@ from evtherm.engine import compile as engine_compile
 
 
 def _dispatcher():
-    return engine_compile.kernel("identify_temperature").dispatcher
+    # the first call's wrapper, or the dispatcher itself once the kernel has run in this process
+    kernel = engine_compile.kernel("identify_temperature")
+    return getattr(kernel, "dispatcher", kernel)
 
 
 def test_the_lock_is_a_file_in_the_kernels_cache_folder_and_excludes_another_holder():
