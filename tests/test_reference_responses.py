@@ -357,3 +357,21 @@ def test_charging_below_the_cutoff_voltage_does_not_stop_the_run():
     # the same pack asked to drive on the flat is cut off at once
     flat = simulate(Cycle(t, np.full(t.size, 15.0), name="flat"), p, soc0_pct=10.0)
     assert flat.status == "voltage-cutoff" and len(flat.timeseries) < 3
+
+
+def test_a_demand_beyond_the_pack_but_capped_by_the_discharge_limit_is_served():
+    # R = 2.5 ohm at 360 V: the pack gives at most 360^2/(4*2.5) = 12.96 kW; a launch to
+    # 130 km/h asks far more. A 8 kW discharge limit caps the demand below that maximum, so the
+    # pack serves the limit (trace miss) instead of stopping at an infeasible demand.
+    p = base_params().with_values({"battery.resistance_ohm": 2.5, "powertrain.aux_current_A": 0.0})
+    t = np.arange(0.0, 60.0)
+    launch = Cycle(t, np.minimum(t / 8.0, 1.0) * 130.0 / 3.6, name="launch")
+    assert simulate(launch, p).status == "infeasible"  # the premise: without the limit it stops
+    limited = p.with_values({"battery.discharge_power_limit_W": 8000.0})
+    res = simulate(launch, limited)
+    assert res.status == "complete"
+    ts = res.timeseries
+    miss = ts["trace_miss"].to_numpy() == 1
+    assert miss.sum() > 10
+    want = ref.current_at_power(8000.0, 360.0, 2.5)
+    np.testing.assert_allclose(ts["current_A"].to_numpy()[miss], want, rtol=1e-12)
