@@ -11,7 +11,8 @@ since the engine refactor, issue 10); the "engine" group also holds the columns 
 
 For every mutant the script copies ``src/`` and ``tests/`` (and ``pyproject.toml``) into a
 temporary directory, applies the edit, and runs the mutant's group of tests there with
-``pytest -x``. A mutant is *killed* when pytest fails (exit code 1), *survives* when it passes.
+``pytest -x``. A mutant is *killed* when pytest fails (exit code 1), *survives* when it passes;
+a *timeout* counts against the score (re-run it alone with a longer ``--timeout``).
 A collection or import error (exit code 2-4) counts as killed but is flagged ``error``: a mutant
 should be a behaviour change, not a syntax error.
 
@@ -614,13 +615,17 @@ def main(argv: list[str] | None = None) -> int:
         if not ids:
             continue
         applicable = [i for i in ids if results[i] != "n/a"]
-        killed = [i for i in applicable if results[i] in ("killed", "error", "timeout")]
+        # a timeout is not a kill (R28 timed out under load and survived when re-run alone):
+        # it counts against the score and is listed, to be re-run alone with a longer timeout
+        killed = [i for i in applicable if results[i] in ("killed", "error")]
+        timeouts = [i for i in applicable if results[i] == "timeout"]
         total_killed += len(killed)
         total_applicable += len(applicable)
         score = 100.0 * len(killed) / len(applicable) if applicable else float("nan")
         survived = [i for i in applicable if results[i] == "survived"]
         print(f"{group:8s} {len(killed)}/{len(applicable)} killed = {score:.0f} %"
               + (f"; survived: {', '.join(survived)}" if survived else "")
+              + (f"; timed out (re-run alone): {', '.join(timeouts)}" if timeouts else "")
               + (f"; not applicable: {len(ids) - len(applicable)}" if len(ids) > len(applicable)
                  else ""))  # fmt: skip
     if total_applicable:
