@@ -5,13 +5,14 @@ and what it calls) and kept in numba's on-disk cache (``__pycache__``) so that l
 processes load the machine code instead of compiling it. Without numba, or with ``jit=False``,
 it returns the same function as plain Python.
 
-How it is put together: the step functions of :mod:`.step` are compiled with
-``inline="always"`` (no call overhead, and the lock-step loop over lanes vectorises through
-them), each kernel module's own helpers with ``njit``; the compiled versions see each other
-through a copy of the module's namespace, so the plain-Python functions of the modules stay
-plain. numba's cache only watches the file a kernel is defined in, so the cache key also holds
-a hash of the engine's sources: editing :mod:`.step` or :mod:`.layout` recompiles every kernel
-instead of loading stale machine code.
+How it is put together: the step functions of :mod:`.step` are compiled with ``njit`` and
+called by the kernels (LLVM inlines them where it pays), except in the lock-step lanes, which
+take them with ``inline="always"`` (their loop over lanes vectorises only through inlined
+code; :data:`INLINE_MODULES`); each kernel module's own helpers with ``njit``. The compiled
+versions see each other through a copy of the module's namespace, so the plain-Python functions
+of the modules stay plain. numba's cache only watches the file a kernel is defined in, so the
+cache key also holds a hash of the engine's sources: editing :mod:`.step` or :mod:`.layout`
+recompiles every kernel instead of loading stale machine code.
 
 A compile that takes longer than a second prints one line on stderr when it is a terminal.
 """
@@ -106,7 +107,7 @@ def kernel(name: str, jit: bool | str = True, steps: int = 0):
 
 
 def compiled_step(name: str):
-    """The compiled (inline) version of a step function, callable from Python (tests)."""
+    """The compiled version of a step function, callable from Python (tests)."""
     if _numba() is None:
         from . import step
 
@@ -214,17 +215,28 @@ def _clone(func, namespace: dict):
     return clone
 
 
-def _step_namespace() -> dict:
-    ns = _namespaces.get("evtherm.engine.step")
+#: Kernel modules that take the step functions inlined (``inline="always"``, at numba's IR
+#: level): the lock-step lanes, whose loop over lanes LLVM vectorises only through inlined
+#: code. The other kernels call them as compiled functions (LLVM still inlines what pays), which
+#: compiles several times faster: numba types an inlined function anew at every call site.
+INLINE_MODULES = ("evtherm.engine.lanes",)
+
+
+def _step_namespace(inline: bool = False) -> dict:
+    key = "evtherm.engine.step" + (":inline" if inline else "")
+    ns = _namespaces.get(key)
     if ns is None:
         from . import step
 
         numba = _numba()
         ns = dict(vars(step))
-        inline = numba.njit(inline="always", nogil=True, error_model="numpy")
+        options = {"nogil": True, "error_model": "numpy"}
+        if inline:
+            options["inline"] = "always"
+        jit = numba.njit(**options)
         for name in step.STEP_FUNCTIONS:
-            ns[name] = inline(_clone(getattr(step, name), ns))
-        _namespaces["evtherm.engine.step"] = ns
+            ns[name] = jit(_clone(getattr(step, name), ns))
+        _namespaces[key] = ns
     return ns
 
 
@@ -234,7 +246,7 @@ def _namespace(module) -> dict:
     if ns is not None:
         return ns
     numba = _numba()
-    steps = _step_namespace()
+    steps = _step_namespace(module.__name__ in INLINE_MODULES)
     from . import step
 
     ns = dict(vars(module))

@@ -133,7 +133,7 @@ def run(
     charge_Ah = 0.0
     energy_Wh = 0.0
     distance_km = 0.0
-    mode = MODE_OFF
+    mode = int(MODE_OFF)  # an int64 from the start: one typing of the row, not two
     status = STATUS_COMPLETE
     infeasible_row = -1
     floor_row = -1
@@ -175,21 +175,15 @@ def run(
         measured = measured_current_A[j] if use_measured else 0.0
         ambient = ambient_C[j * ambient_stride]
         pressure = pressure_Pa[j * pressure_stride]
-        if general:
-            (mode, btms_heat, btms_elec, force, current, feasible, cv_phase, voltage, tau, eta,
-             u_oc, r_factor, rho, limit) = row(
-                c, 1, 0, mode, temperature, soc, u_curve, aux_current_A[j * aux_stride], speed,
-                accel_mps2[j], sin_grade[g], cos_grade[g], wind_mps[g], extra_W[j * extra_stride],
-                ambient, pressure, btms_enable[j * btms_stride], measured, use_measured, True,
-                True, responsive,
-            )  # fmt: skip
-        else:
-            (mode, btms_heat, btms_elec, force, current, feasible, cv_phase, voltage, tau, eta,
-             u_oc, r_factor, rho, limit) = row(
-                c, 1, 0, mode, temperature, soc, u_curve, aux_current_A[j * aux_stride], speed,
-                accel_mps2[j], sin_grade[g], cos_grade[g], wind_mps[g], extra_W[j * extra_stride],
-                ambient, pressure, 1.0, measured, use_measured, False, True, responsive,
-            )  # fmt: skip
+        # one call site (one compiled version of the row): ``general`` is a run-time flag here,
+        # a branch the processor predicts; the lock-step lanes take it as a constant instead
+        (mode, btms_heat, btms_elec, force, current, feasible, cv_phase, voltage, tau, eta,
+         u_oc, r_factor, rho, limit) = row(
+            c, 1, 0, mode, temperature, soc, u_curve, aux_current_A[j * aux_stride], speed,
+            accel_mps2[j], sin_grade[g], cos_grade[g], wind_mps[g], extra_W[j * extra_stride],
+            ambient, pressure, btms_enable[j * btms_stride], measured, use_measured, general,
+            True, responsive,
+        )  # fmt: skip
         if not feasible:
             if infeasible_row < 0:
                 infeasible_row = j
