@@ -42,7 +42,7 @@ from . import guards
 from .cycles import Cycle, load_cycle
 from .engine import compile as engine_compile
 from .engine import layout as core
-from .engine.lanes import LANES
+from .engine.lanes import LANES, block_variants
 from .engine.layout import FAST_KEYS, STATUS_NAMES, ocv_table, option_codes, pack_scalars
 from .engine.layout import pack_vehicle as vehicle_vector
 from .errors import InputError, ParameterError
@@ -416,6 +416,13 @@ def _per_param(name: str, value, n: int) -> np.ndarray:
     return arr.copy()
 
 
+#: ``layout="auto"`` runs the batch in lock-step only when its drives have this many runs each
+#: on average: a block computes all :data:`LANES` lanes whatever its runs, so a block of a few
+#: runs costs more than running them one loop each (and a small batch then does not compile the
+#: lock-step kernel; measured: benchmarks/bench_batch.py, docs/performance.md).
+AUTO_LANES_MIN_RUNS = 16
+
+
 def lane_blocks(run_drive: np.ndarray, n_drives: int) -> tuple[np.ndarray, np.ndarray]:
     """Runs grouped by drive into blocks of :data:`evtherm.engine.lanes.LANES` (lock-step kernel).
 
@@ -450,7 +457,7 @@ def _run(
     jit: bool = True,
     param_labels: Sequence | None = None,
     param_level: str = "param",
-    layout: str = "lanes",
+    layout: str = "auto",
 ) -> BatchResult:
     import pandas as pd
 
@@ -532,13 +539,25 @@ def _run(
         full,
         raw,
     )
+    if layout == "auto":
+        layout = "lanes" if n_runs >= AUTO_LANES_MIN_RUNS * n_d else "runs"
     if layout == "lanes":
         block_runs, block_drive = lane_blocks(run_drive, n_d)
-        engine_compile.kernel("lanes", jit)(block_runs, block_drive, *arrays)
+        lean, resistive, table = block_variants(
+            block_runs, run_param, run_ambient, packed.scalars, packed.vehicle,
+            packed.ocv_bounds, full,
+        )  # fmt: skip
+        # one call per version of the step the blocks need: numba compiles only those
+        codes = lean * 4 + resistive * 2 + table
+        for code in np.unique(codes):
+            chosen = codes == code
+            version = (bool(code & 4), bool(code & 2), bool(code & 1), full)
+            kernel = engine_compile.lanes_kernel(version, jit)
+            kernel(block_runs[chosen], block_drive[chosen], *arrays)
     elif layout == "runs":
         engine_compile.kernel("runs", jit)(*arrays)
     else:
-        raise InputError(f"layout {layout!r}: expected 'lanes' or 'runs'")
+        raise InputError(f"layout {layout!r}: expected 'auto', 'lanes' or 'runs'")
     names = [c.name for c in drives.cycles]
     drive_labels = names if len(set(names)) == len(names) else list(range(n_d))
     plabels = list(range(n_p)) if param_labels is None else list(param_labels)

@@ -39,18 +39,27 @@ SUMMARY_KEYS = [
 class Result:
     """The outcome of a run: ``timeseries`` (DataFrame), ``summary`` (dict) and ``warnings``.
 
-    ``arrays`` holds every output as a NumPy array (the same columns as ``timeseries``); the
-    DataFrame is built from them on first access, so a run that only needs arrays or the
-    summary does not pay for it.
+    ``arrays`` holds every output as a NumPy array (the same columns as ``timeseries``); both
+    are built on first access (the arrays from the loop's output rows, the DataFrame from the
+    arrays), so a run that only needs the summary does not pay for them.
     """
 
-    arrays: dict[str, np.ndarray]
+    _arrays: dict[str, np.ndarray] | None
     summary: dict
     warnings: list[str] = field(default_factory=list)
     params: Params | None = None
     cycle: Cycle | None = None
     status: str = "complete"
     _frame: Any = field(default=None, repr=False, compare=False)
+    _build: Any = field(default=None, repr=False, compare=False)
+
+    @property
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every output as a NumPy array, by column name (built on first access)."""
+        if self._arrays is None:
+            self._arrays = self._build()
+            self._build = None
+        return self._arrays
 
     @property
     def timeseries(self):
@@ -235,56 +244,28 @@ def simulate(
             "--on-infeasible clip"
         )
     out = out[:, :rows]
-    sl = slice(0, rows)
-    current = out[L.O_CURRENT]
-    voltage = out[L.O_VOLTAGE]
-    temperature = out[L.O_TEMPERATURE]
-    th = params.thermal
-    ua_effective = th.conductance_W_K + np.where(
-        out[L.O_MODE] == L.MODE_COOL, params.btms.cooling_conductance_W_K, 0.0
-    )
-    r_factor = out[L.O_R_FACTOR]
-    limit = out[L.O_LIMIT]
-    columns = {
-        "time_s": time_s[sl],
-        "speed_mps": speed[sl],
-        "accel_mps2": accel[sl],
-        "force_N": out[L.O_FORCE],
-        "current_A": current,
-        "voltage_V": voltage,
-        "power_W": voltage * current,
-        "temperature_C": temperature,
-        "soc_pct": out[L.O_SOC],
-        "charge_Ah": out[L.O_CHARGE],
-        "energy_Wh": out[L.O_ENERGY],
-        "distance_km": out[L.O_DISTANCE],
-        "ocv_V": out[L.O_OCV],
-        "ambient_C": ambient[sl],
-        **heat_terms_W(
-            current,
-            temperature,
-            th.resistance_ohm * r_factor,
-            th.entropic_V_K,
-            th.conductance_W_K,
-            ambient[sl],
-            th.heat_offset_W,
-        ),  # fmt: skip
-        "heat_btms_W": out[L.O_BTMS_HEAT],
-        "btms_power_W": out[L.O_BTMS_ELEC],
-        "btms_mode": out[L.O_MODE].astype(np.int8),
-        "eta_per_s": out[L.O_ETA],
-        "conductance_W_K": ua_effective,
-        "resistance_ohm": params.battery.resistance_ohm * r_factor,
-        "air_density_kg_m3": out[L.O_AIR_DENSITY],
-        "regen_limited": (limit == L.LIMIT_REGEN).astype(np.int8),
-        "trace_miss": (limit == L.LIMIT_TRACE_MISS).astype(np.int8),
-    }
-    frame = columns
+    ambient = ambient[:rows]
+    summary_vector = summary_vector.tolist()  # floats: indexed many times below
     warnings = list(cycle.meta.get("warnings", []))
     status_name = L.STATUS_NAMES[status]
-    status_name = guards.finish_run(frame, status_name, warnings, cycle.name)
+    build = _ColumnBuilder(out, time_s[:rows], speed[:rows], accel[:rows], ambient, params)
+    if _sound(out, ambient, summary_vector, params):
+        frame = None
+        soc = out[L.O_SOC]
+        if summary_vector[L.S_SOC_MAX] > 100.0 + 1e-9 or soc.min() < -1e-9:
+            guards.soc_warnings(soc, time_s[:rows], warnings)
+    else:
+        # something is not finite or not physical: the guard finds the first such row in any
+        # column (derived ones included) and cuts the run before it
+        frame = build()
+        status_name = guards.finish_run(frame, status_name, warnings, cycle.name)
     _physics_warnings(summary_vector, time_s, params, warnings)
-    _limit_warnings(frame, summary_vector, params, warnings)
+    if frame is None:
+        _limit_warnings(time_s[:rows], out[L.O_LIMIT], out[L.O_SOC], summary_vector, warnings)
+    else:
+        limit = np.where(frame["trace_miss"] != 0, L.LIMIT_TRACE_MISS, L.LIMIT_NONE)
+        limit = np.where(frame["regen_limited"] != 0, L.LIMIT_REGEN, limit)
+        _limit_warnings(frame["time_s"], limit, frame["soc_pct"], summary_vector, warnings)
     if infeasible_row >= 0:
         action = (
             "the run stops there"
@@ -296,7 +277,100 @@ def simulate(
             f"t = {time_s[infeasible_row]:.1f} s (row {infeasible_row}); {action}"
         )
     summary = summarise(summary_vector, time_s, params, cycle, status_name, warnings)
-    return Result(frame, summary, warnings, params, cycle, status_name)
+    return Result(frame, summary, warnings, params, cycle, status_name, _build=build)
+
+
+class _ColumnBuilder:
+    """The time series of a run from the loop's output rows (called once, on first access)."""
+
+    __slots__ = ("out", "time_s", "speed", "accel", "ambient", "params")
+
+    def __init__(self, out, time_s, speed, accel, ambient, params: Params) -> None:
+        self.out, self.time_s, self.speed, self.accel = out, time_s, speed, accel
+        self.ambient, self.params = ambient, params
+
+    def __call__(self) -> dict[str, np.ndarray]:
+        out, params = self.out, self.params
+        current = out[L.O_CURRENT]
+        voltage = out[L.O_VOLTAGE]
+        temperature = out[L.O_TEMPERATURE]
+        th = params.thermal
+        ua_effective = th.conductance_W_K + np.where(
+            out[L.O_MODE] == L.MODE_COOL, params.btms.cooling_conductance_W_K, 0.0
+        )
+        r_factor = out[L.O_R_FACTOR]
+        limit = out[L.O_LIMIT]
+        return {
+            "time_s": self.time_s,
+            "speed_mps": self.speed,
+            "accel_mps2": self.accel,
+            "force_N": out[L.O_FORCE],
+            "current_A": current,
+            "voltage_V": voltage,
+            "power_W": voltage * current,
+            "temperature_C": temperature,
+            "soc_pct": out[L.O_SOC],
+            "charge_Ah": out[L.O_CHARGE],
+            "energy_Wh": out[L.O_ENERGY],
+            "distance_km": out[L.O_DISTANCE],
+            "ocv_V": out[L.O_OCV],
+            "ambient_C": self.ambient,
+            **heat_terms_W(
+                current,
+                temperature,
+                th.resistance_ohm * r_factor,
+                th.entropic_V_K,
+                th.conductance_W_K,
+                self.ambient,
+                th.heat_offset_W,
+            ),  # fmt: skip
+            "heat_btms_W": out[L.O_BTMS_HEAT],
+            "btms_power_W": out[L.O_BTMS_ELEC],
+            "btms_mode": out[L.O_MODE].astype(np.int8),
+            "eta_per_s": out[L.O_ETA],
+            "conductance_W_K": ua_effective,
+            "resistance_ohm": params.battery.resistance_ohm * r_factor,
+            "air_density_kg_m3": out[L.O_AIR_DENSITY],
+            "regen_limited": (limit == L.LIMIT_REGEN).astype(np.int8),
+            "trace_miss": (limit == L.LIMIT_TRACE_MISS).astype(np.int8),
+        }
+
+
+#: Magnitudes below which the derived columns (products of two or three outputs) of a run
+#: whose outputs are finite cannot overflow.
+_SAFE_MAGNITUDE = 1e100
+
+
+def _sound(out: np.ndarray, ambient: np.ndarray, sv, params: Params) -> bool:
+    """True when the guard of :func:`evtherm.guards.finish_run` would find nothing: every
+    output finite, the temperatures physical, and the magnitudes such that the derived columns
+    (power, heat terms: products of two or three of them) are finite too. Four reductions
+    (the largest and smallest output and ambient; a NaN propagates through them) instead of
+    one per column; False sends the run through the guard itself, which finds the first bad
+    row."""
+    if out.shape[1] == 0:
+        return True
+    values = (out.max(), out.min(), ambient.max(), ambient.min(), _parameter_scale(params))
+    return (
+        all(abs(v) < _SAFE_MAGNITUDE for v in values)  # False for NaN
+        and guards.ABSOLUTE_ZERO_C <= sv[L.S_TEMP_MIN]
+        and sv[L.S_TEMP_MAX] <= guards.MAX_TEMPERATURE_C
+    )
+
+
+def _parameter_scale(params: Params) -> float:
+    """The largest magnitude among the parameters the derived columns multiply (kept on the
+    parameter set, which is immutable)."""
+    cached = params.__dict__.get("_guard_scale")
+    if cached is None:
+        th, bt = params.thermal, params.battery
+        cached = max(
+            abs(th.resistance_ohm), abs(th.entropic_V_K), abs(th.heat_offset_W),
+            abs(th.conductance_W_K) + abs(params.btms.cooling_conductance_W_K),
+            abs(bt.resistance_ohm),
+        )  # fmt: skip
+        object.__setattr__(params, "_guard_scale", float(cached))
+    return cached
 
 
 def pressure_channel(cycle: Cycle) -> tuple[np.ndarray, int]:
@@ -310,10 +384,9 @@ def pressure_channel(cycle: Cycle) -> tuple[np.ndarray, int]:
     return np.ascontiguousarray(pressure_at_elevation_Pa(cycle.elevation_m), dtype=float), 1
 
 
-def _flagged_time_s(t: np.ndarray, frame, column: str) -> float:
-    """Seconds over which rows flagged in ``column`` held (a row acts until the next one)."""
-    flags = np.asarray(frame[column])[:-1] != 0
-    return float(np.sum(np.diff(t)[flags]))
+def _flagged_time_s(t: np.ndarray, flags: np.ndarray) -> float:
+    """Seconds over which flagged rows held (a row acts until the next one)."""
+    return float(np.sum(np.diff(t)[flags[:-1]]))
 
 
 def _spans(t: np.ndarray, flags: np.ndarray, limit: int = 3) -> str:
@@ -326,27 +399,31 @@ def _spans(t: np.ndarray, flags: np.ndarray, limit: int = 3) -> str:
     return "t = " + ", ".join(shown) + more
 
 
-def _limit_warnings(frame, sv, params: Params, warnings: list[str]) -> None:
-    """Say where the BMS limits acted and where the SOC left 0-100 %: never silently."""
-    t = np.asarray(frame["time_s"])
-    miss = np.asarray(frame["trace_miss"]) != 0
-    if miss.any():
-        warnings.append(
-            f"the car cannot follow the speed trace: the power demand exceeds the BMS discharge "
-            f"limit (battery.discharge_power_limit_W, derated by SOC and temperature) for "
-            f"{_flagged_time_s(t, frame, 'trace_miss'):.0f} s ({_spans(t, miss)}); the trace is "
-            "kept as given and the pack delivers only the limit there"
-        )
-    regen = np.asarray(frame["regen_limited"]) != 0
-    if regen.any():
-        warnings.append(
-            f"regeneration limited by the BMS charge limit (battery.charge_power_limit_W, "
-            f"tapered to 0 at full and derated cold) for "
-            f"{_flagged_time_s(t, frame, 'regen_limited'):.0f} s ({_spans(t, regen)}); the "
-            "friction brakes take the rest"
-        )
+def _limit_warnings(t, limit, soc, sv, warnings: list[str]) -> None:
+    """Say where the BMS limits acted and where the SOC left 0-100 %: never silently.
+
+    ``limit`` is the loop's limit output per row (``LIMIT_*``), ``soc`` its SOC [%]."""
+    t = np.asarray(t)
+    limit = np.asarray(limit)
+    if limit.size and limit.max() > L.LIMIT_NONE:
+        miss = limit == L.LIMIT_TRACE_MISS
+        if miss.any():
+            warnings.append(
+                f"the car cannot follow the speed trace: the power demand exceeds the BMS "
+                f"discharge limit (battery.discharge_power_limit_W, derated by SOC and "
+                f"temperature) for {_flagged_time_s(t, miss):.0f} s ({_spans(t, miss)}); the "
+                "trace is kept as given and the pack delivers only the limit there"
+            )
+        regen = limit == L.LIMIT_REGEN
+        if regen.any():
+            warnings.append(
+                f"regeneration limited by the BMS charge limit (battery.charge_power_limit_W, "
+                f"tapered to 0 at full and derated cold) for "
+                f"{_flagged_time_s(t, regen):.0f} s ({_spans(t, regen)}); the "
+                "friction brakes take the rest"
+            )
     if sv[L.S_SOC_MAX] > 100.0:
-        soc = np.asarray(frame["soc_pct"])
+        soc = np.asarray(soc)
         above = np.flatnonzero(soc > 100.0)
         when = f" from t = {t[above[0]]:.0f} s" if above.size else ""
         warnings.append(

@@ -44,8 +44,10 @@ def acceleration_backward(time_s: ArrayLike, speed_mps: ArrayLike) -> np.ndarray
     """
     t = np.asarray(time_s, dtype=float)
     v = np.asarray(speed_mps, dtype=float)
-    accel = np.zeros_like(v)
-    accel[1:] = np.diff(v) / np.diff(t)
+    accel = np.empty_like(v)
+    if v.size:
+        accel[0] = 0.0
+        np.divide(v[1:] - v[:-1], t[1:] - t[:-1], out=accel[1:])
     return accel
 
 

@@ -32,14 +32,15 @@ from typing import Any
 REGISTRY: dict[str, tuple[str, str, bool]] = {
     "run": ("evtherm.engine.loop", "run", False),
     "runs": ("evtherm.engine.loop", "runs_kernel", True),
-    "lanes": ("evtherm.engine.lanes", "lanes_kernel", True),
+    # the lock-step batch: one kernel per version of the step, see lanes_kernel() below
+    "lanes": ("evtherm.engine.lanes", "lanes_version", True),
     "online": ("evtherm.engine.online", "online_step", False),
     "identify_temperature": ("evtherm.identify.thermal", "temperature_kernel", False),
 }
 #: The functions of a kernel module that its kernels call (compiled with them, not inlined).
 HELPERS: dict[str, tuple[str, ...]] = {
     "evtherm.engine.loop": ("run", "batch_run"),
-    "evtherm.engine.lanes": ("lanes_step", "lanes_dispatch", "load_segment", "lanes_block"),
+    "evtherm.engine.lanes": ("lanes_step", "load_segment", "lanes_block"),
     "evtherm.engine.online": (),
     "evtherm.identify.thermal": ("_dphi",),
 }
@@ -70,6 +71,37 @@ ON_LISTS: dict[str, tuple[str, ...]] = {"run": ("out", "summary", "c")}
 AUTO_PLAIN_MAX_STEPS = 20_000
 
 
+def lanes_kernel(version: tuple[bool, bool, bool, bool], jit: bool = True):
+    """The lock-step batch kernel in one version ``(lean, resistive, table, history)`` of the
+    step (:func:`evtherm.engine.lanes.block_variants`), called with the arguments of
+    :func:`evtherm.engine.lanes.lanes_version`. Compiled: one kernel per version, each compiled
+    (or loaded from the cache) on first use; plain: :func:`~evtherm.engine.lanes.lanes_kernel`
+    with the flags."""
+    version = tuple(bool(v) for v in version)
+    if not jit or _numba() is None:
+        from . import lanes
+
+        lean, resistive, table, history = version
+
+        def plain(*args):
+            return lanes.lanes_kernel(*args[:-2], history, args[-1], lean, resistive, table)
+
+        return plain
+    hit = _ready.get(("lanes", version))
+    if hit is not None:
+        return hit
+    compiled = _kernels.get(("lanes", version))
+    if compiled is None:
+        module = import_module("evtherm.engine.lanes")
+        namespace = dict(_namespace(module))
+        for flag, value in zip(("LEAN", "RESISTIVE", "TABLE", "HISTORY"), version, strict=True):
+            namespace["VERSION_" + flag] = value
+        code = "".join("1" if v else "0" for v in version)
+        compiled = _jit(module.lanes_version, namespace, True, suffix=code)
+        _kernels[("lanes", version)] = compiled
+    return _FirstCall("lanes", compiled, key=("lanes", version))
+
+
 def prefer_compiled(steps: int) -> bool:
     """``jit="auto"``: compiled when numba is loaded already or the run is long, else plain."""
     return "numba" in sys.modules or steps > AUTO_PLAIN_MAX_STEPS
@@ -84,6 +116,8 @@ def kernel(name: str, jit: bool | str = True, steps: int = 0):
     if jit == "auto":
         jit = prefer_compiled(steps)
     jit = bool(jit)
+    if name == "lanes":
+        raise ValueError("the lock-step kernel has versions: use lanes_kernel(version, jit)")
     hit = _ready.get((name, jit))
     if hit is not None:
         return hit
@@ -139,9 +173,10 @@ def _on_lists(func, outputs: tuple[str, ...]):
 class _FirstCall:
     """Calls a kernel the first time, with a notice if compiling it takes over a second."""
 
-    def __init__(self, name: str, dispatcher) -> None:
+    def __init__(self, name: str, dispatcher, key=None) -> None:
         self.name = name
         self.dispatcher = dispatcher
+        self.key = (name, True) if key is None else key
         self.done = False
 
     def __call__(self, *args):
@@ -159,7 +194,7 @@ class _FirstCall:
             if timer is not None:
                 timer.cancel()
         _state.setdefault("first_call_s", {})[self.name] = time.perf_counter() - start
-        _ready[(self.name, True)] = self.dispatcher
+        _ready[self.key] = self.dispatcher
         self.done = True
         return result
 
@@ -264,20 +299,26 @@ def _namespace(module) -> dict:
     return ns
 
 
-def _jit(func, namespace: dict, parallel: bool):
-    """``func`` compiled against ``namespace``, cached on disk under the engine's hash."""
+def _jit(func, namespace: dict, parallel: bool, suffix: str = ""):
+    """``func`` compiled against ``namespace``, cached on disk under the engine's hash.
+
+    ``suffix`` names a version of ``func`` compiled with other globals (its own cache file and
+    key: numba's cache knows a function by its name and code, not its globals)."""
     numba = _numba()
     from numba.core.caching import FunctionCache
 
     class EngineCache(FunctionCache):
         def _index_key(self, sig, codegen):
-            return (*super()._index_key(sig, codegen), source_hash())
+            return (*super()._index_key(sig, codegen), source_hash(), suffix)
 
     # error_model="numpy": a division by zero gives inf/nan instead of raising, which spares a
     # zero test per division in the loop (the inputs are validated before the loop)
     options = {"nogil": True, "error_model": "numpy"}
     if parallel:
         options["parallel"] = True
-    dispatcher = numba.njit(**options)(_clone(func, namespace))
+    clone = _clone(func, namespace)
+    if suffix:
+        clone.__qualname__ = f"{func.__qualname__}_{suffix}"
+    dispatcher = numba.njit(**options)(clone)
     dispatcher._cache = EngineCache(dispatcher.py_func)
     return dispatcher

@@ -22,7 +22,6 @@ from .layout import (
     K_CUTOFF_V,
     K_I0,
     K_I_CUTOFF,
-    K_RESPONSIVE,
     K_SOC_FLOOR,
     K_SOC_PER_AS,
     K_SOC_TARGET,
@@ -98,6 +97,7 @@ from .step import (
     interp_segment,
     phi,
     phi_series,
+    responsive_terms,
     row,
     run_constants,
     segment_index,
@@ -237,13 +237,22 @@ def lanes_step(
         fallback = 1.0 if redo else fallback
         row_ok = active & (redo ^ True)
         # summary accumulators of the rows written
-        rows = fj + 1.0 if row_ok else rows
-        temp_max = max(temp_max, temperature) if row_ok else temp_max
-        temp_min = min(temp_min, temperature) if row_ok else temp_min
-        current_max = max(current_max, current) if row_ok else current_max
-        current_min = min(current_min, current) if row_ok else current_min
-        voltage_max = max(voltage_max, voltage) if row_ok else voltage_max
-        voltage_min = min(voltage_min, voltage) if row_ok else voltage_min
+        # (each value computed first, then selected: an expression inside a conditional makes
+        # numba emit a branch that LLVM may keep, and then the loop does not vectorise)
+        rows_next = fj + 1.0
+        rows = rows_next if row_ok else rows
+        temp_max_next = max(temp_max, temperature)
+        temp_max = temp_max_next if row_ok else temp_max
+        temp_min_next = min(temp_min, temperature)
+        temp_min = temp_min_next if row_ok else temp_min
+        current_max_next = max(current_max, current)
+        current_max = current_max_next if row_ok else current_max
+        current_min_next = min(current_min, current)
+        current_min = current_min_next if row_ok else current_min
+        voltage_max_next = max(voltage_max, voltage)
+        voltage_max = voltage_max_next if row_ok else voltage_max
+        voltage_min_next = min(voltage_min, voltage)
+        voltage_min = voltage_min_next if row_ok else voltage_min
         current_sq = current_sq_sum + current * current
         current_sq_sum = current_sq if row_ok else current_sq_sum
         eta_negative = row_ok & (eta < 0.0)
@@ -254,7 +263,8 @@ def lanes_step(
         below_row = fj if now_below else below_row
         below_soc_prev = soc_prev if now_below else below_soc_prev
         below_soc = soc if now_below else below_soc
-        soc_max = max(soc_max, soc) if row_ok else soc_max
+        soc_max_next = max(soc_max, soc)
+        soc_max = soc_max_next if row_ok else soc_max
         # stop tests, in the order of loop.run
         target = not_first & ((soc >= soc_target) | (cv_phase & (-current < i_cutoff)))
         at_floor = not_first & (target ^ True) & (soc <= soc_floor)
@@ -277,8 +287,10 @@ def lanes_step(
             phi_series(x) if exact else 1.0, soc_per_As,
         )  # fmt: skip
         new_btms_energy = btms_energy_J + btms_elec * dt
-        new_trace_miss = trace_miss_s + (dt if limit == LIMIT_TRACE_MISS else 0.0)
-        new_regen_limited = regen_limited_s + (dt if limit == LIMIT_REGEN else 0.0)
+        miss_dt = dt if limit == LIMIT_TRACE_MISS else 0.0
+        new_trace_miss = trace_miss_s + miss_dt
+        regen_dt = dt if limit == LIMIT_REGEN else 0.0
+        new_regen_limited = regen_limited_s + regen_dt
         if table:
             new_pos = new_soc / 100.0 * pos_max
             interior = (new_pos > 0.0) & (new_pos < pos_max)
@@ -339,57 +351,6 @@ def lanes_step(
     return n_active, n_big, n_segment
 
 
-def lanes_dispatch(
-    w, j, last, dt, speed, accel, sin_g, cos_g, wind, demand, ambient_channel, pressure,
-    measured, btms, use_measured, exact, stop_infeasible, stop_at_floor, channel, lean,
-    resistive, history, table,
-):  # fmt: skip
-    """:func:`lanes_step` in the version for the block's flags. Histories always take the
-    general version (storing them costs more than the step), and a table implies
-    ``resistive`` (which handles R = 0 lanes exactly), to keep the number of versions small."""
-    if history:
-        return lanes_step(
-            w, j, last, dt, speed, accel, sin_g, cos_g, wind, demand, ambient_channel,
-            pressure, measured, btms, use_measured, exact, stop_infeasible, stop_at_floor,
-            channel, False, True, True, True,
-        )  # fmt: skip
-    if lean:
-        if table:
-            return lanes_step(
-                w, j, last, dt, speed, accel, sin_g, cos_g, wind, demand, ambient_channel,
-                pressure, measured, btms, use_measured, exact, stop_infeasible, stop_at_floor,
-            channel,     True, True, False, True,
-            )  # fmt: skip
-        if resistive:
-            return lanes_step(
-                w, j, last, dt, speed, accel, sin_g, cos_g, wind, demand, ambient_channel,
-                pressure, measured, btms, use_measured, exact, stop_infeasible, stop_at_floor,
-            channel,     True, True, False, False,
-            )  # fmt: skip
-        return lanes_step(
-            w, j, last, dt, speed, accel, sin_g, cos_g, wind, demand, ambient_channel,
-            pressure, measured, btms, use_measured, exact, stop_infeasible, stop_at_floor,
-            channel, True, False, False, False,
-        )  # fmt: skip
-    if table:
-        return lanes_step(
-            w, j, last, dt, speed, accel, sin_g, cos_g, wind, demand, ambient_channel,
-            pressure, measured, btms, use_measured, exact, stop_infeasible, stop_at_floor,
-            channel, False, True, False, True,
-        )  # fmt: skip
-    if resistive:
-        return lanes_step(
-            w, j, last, dt, speed, accel, sin_g, cos_g, wind, demand, ambient_channel,
-            pressure, measured, btms, use_measured, exact, stop_infeasible, stop_at_floor,
-            channel, False, True, False, False,
-        )  # fmt: skip
-    return lanes_step(
-        w, j, last, dt, speed, accel, sin_g, cos_g, wind, demand, ambient_channel, pressure,
-        measured, btms, use_measured, exact, stop_infeasible, stop_at_floor, channel, False,
-        False, False, False,
-    )  # fmt: skip
-
-
 def load_segment(w, k, ocv_all, offset, n):
     """Lane ``k``'s table segment for its SOC (see ``table`` in :func:`lanes_step`)."""
     pos = w[L_SOC + k] / 100.0 * (n - 1)
@@ -405,9 +366,13 @@ def lanes_block(
     cos_grade_all, wind_all, power_all, ambient_all, pressure_all, measured_all, btms_all,
     run_param,
     run_drive, run_ambient, run_t0, run_soc0, scalars_all, vehicle_all, ocv_bounds, ocv_all,
-    use_measured, integrator, on_infeasible, stop_at_floor, out, write_rows, summary,
+    use_measured, integrator, on_infeasible, stop_at_floor, out, write_rows, summary, lean,
+    resistive, table,
 ):  # fmt: skip
     """Up to ``LANES`` runs of drive ``drive`` in lock-step: time outside, runs inside.
+
+    ``lean``, ``resistive``, ``table`` (compile-time constants, see :func:`lanes_step`) are the
+    version of the step that fits every lane of the block (:func:`block_variants`).
 
     A run that stops stays in its lane, masked (``L_ACTIVE``). Two rare cases leave the
     branch-free path: ``|eta*dt| >= PHI_SERIES_LIMIT`` (the exact step's ``expm1``: those
@@ -422,7 +387,6 @@ def lanes_block(
     w = np.zeros(N_LANE_ROWS * LANES)
     table_off = np.zeros(LANES, dtype=np.int64)
     table_len = np.ones(LANES, dtype=np.int64)
-    has_table = False
     first_run = lane_runs[0]
     for k in range(LANES):
         r = lane_runs[k]
@@ -440,8 +404,6 @@ def lanes_block(
         o0 = ocv_bounds[p, 0]
         table_off[k] = o0
         table_len[k] = ocv_bounds[p, 1] - o0
-        if table_len[k] > 1:
-            has_table = True
         w[L_OCV + k] = ocv_all[o0]
         w[L_OCV_FIRST + k] = ocv_all[o0]
         w[L_OCV_LAST + k] = ocv_all[o0 + table_len[k] - 1]
@@ -484,22 +446,7 @@ def lanes_block(
 
     exact = integrator == INTEGRATOR_EXACT
     stop_infeasible = on_infeasible == ON_INFEASIBLE_STOP
-    # which machine-code version of the step fits every lane of the block (lanes_step)
     channel = w[L_USE_CHANNEL] != 0.0
-    lean = True
-    resistive = False
-    for k in range(LANES):
-        r = lane_runs[k] if lane_runs[k] >= 0 else first_run
-        s = scalars_all[run_param[r]]
-        lean = (
-            lean
-            and s[P_HEAT_ON] == -math.inf
-            and s[P_COOL_ON] == math.inf
-            and vehicle_all[run_param[r], V_ROAD_LOAD] == 0.0
-            and (w[L_USE_CHANNEL + k] != 0.0) == channel
-            and w[K_RESPONSIVE * LANES + k] == 0.0
-        )
-        resistive = resistive or not s[P_R_BATTERY] == 0.0
     distance = np.empty(n)
     distance_km = 0.0
     n_segment = 0
@@ -512,12 +459,12 @@ def lanes_block(
         g = a + j
         last = j == n - 1
         dt = 0.0 if last else t[j + 1] - t[j]
-        n_active, n_big, n_segment = lanes_dispatch(
+        n_active, n_big, n_segment = lanes_step(
             w, j, last, dt, speed_all[g], accel_all[g], sin_grade_all[g], cos_grade_all[g],
             wind_all[g], power_all[g], ambient_all[g], pressure_all[g], measured_all[g],
             btms_all[g],
             use_measured, exact, stop_infeasible, stop_at_floor, channel, lean, resistive,
-            write_rows, has_table,
+            write_rows, table,
         )  # fmt: skip
         if n_big > 0:
             # |eta*dt| beyond the series: the exact step with expm1 (step.phi)
@@ -610,13 +557,18 @@ def lanes_kernel(
     cos_grade_all, wind_all, power_all, ambient_all, pressure_all, measured_all, btms_all,
     run_param,
     run_drive, run_ambient, run_t0, run_soc0, scalars_all, vehicle_all, ocv_bounds, ocv_all,
-    use_measured, integrator, on_infeasible, stop_at_floor, out, write_rows, summary,
+    use_measured, integrator, on_infeasible, stop_at_floor, out, write_rows, summary, lean,
+    resistive, table,
 ):  # fmt: skip
     """The batch in blocks of ``LANES`` runs of one drive, blocks in parallel (``prange``).
 
     ``block_runs[b]`` holds the runs of block ``b`` (-1: an empty lane), all on drive
     ``block_drive[b]``; the other arguments are those of :func:`.loop.runs_kernel`, and the
-    results (``summary[r]``, ``out[r]``) are the same as there, to the last bit.
+    results (``summary[r]``, ``out[r]``) are the same as there, to the last bit. Every block
+    takes the step's version ``lean``, ``resistive``, ``table`` (with ``write_rows`` the
+    fourth flag, ``history``; :func:`block_variants` groups the blocks). Compiled, this is
+    :func:`lanes_version`, one kernel per version (:func:`evtherm.engine.compile.kernel`), so
+    numba compiles a version only when a batch needs it.
     """
     for b in prange(block_runs.shape[0]):
         lanes_block(
@@ -624,5 +576,62 @@ def lanes_kernel(
             sin_grade_all, cos_grade_all, wind_all, power_all, ambient_all, pressure_all,
             measured_all, btms_all, run_param, run_drive, run_ambient, run_t0, run_soc0,
             scalars_all, vehicle_all, ocv_bounds, ocv_all, use_measured, integrator,
-            on_infeasible, stop_at_floor, out, write_rows, summary,
+            on_infeasible, stop_at_floor, out, write_rows, summary, lean, resistive, table,
         )  # fmt: skip
+
+
+#: The version of :func:`lanes_version`: :mod:`.compile` compiles one copy of it per version,
+#: with these globals set (numba takes globals as compile-time constants). Passing the flags as
+#: ``numba.literally`` arguments instead costs a partial recompile (about 25 ms) on every call.
+VERSION_LEAN = False
+VERSION_RESISTIVE = True
+VERSION_TABLE = True
+VERSION_HISTORY = False
+
+
+def lanes_version(
+    block_runs, block_drive, drive_offsets, time_all, speed_all, accel_all, sin_grade_all,
+    cos_grade_all, wind_all, power_all, ambient_all, pressure_all, measured_all, btms_all,
+    run_param,
+    run_drive, run_ambient, run_t0, run_soc0, scalars_all, vehicle_all, ocv_bounds, ocv_all,
+    use_measured, integrator, on_infeasible, stop_at_floor, out, write_rows, summary,
+):  # fmt: skip
+    """:func:`lanes_kernel` in one version of the step (the ``VERSION_*`` globals);
+    ``write_rows`` must equal ``VERSION_HISTORY``."""
+    for b in prange(block_runs.shape[0]):
+        lanes_block(
+            block_runs[b], block_drive[b], drive_offsets, time_all, speed_all, accel_all,
+            sin_grade_all, cos_grade_all, wind_all, power_all, ambient_all, pressure_all,
+            measured_all, btms_all, run_param, run_drive, run_ambient, run_t0, run_soc0,
+            scalars_all, vehicle_all, ocv_bounds, ocv_all, use_measured, integrator,
+            on_infeasible, stop_at_floor, out, VERSION_HISTORY, summary, VERSION_LEAN,
+            VERSION_RESISTIVE, VERSION_TABLE,
+        )  # fmt: skip
+
+
+def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all, ocv_bounds,
+                   history):  # fmt: skip
+    """The version ``(lean, resistive, table)`` of :func:`lanes_step` for each block (NumPy).
+
+    ``lean``: no lane can switch its BTMS on, every lane has the physical force form, takes
+    its ambient from the same place and has every response to temperature and load off
+    (:func:`.step.responsive_terms`, the predicate of the run constants); ``resistive``: some
+    lane has ``R > 0``; ``table``: some lane has a voltage table. Histories take the general
+    version (storing them costs more than the step), and a table implies ``resistive`` (which
+    handles R = 0 lanes exactly), so a batch needs at most 7 versions, usually one.
+    """
+    runs = np.where(block_runs >= 0, block_runs, block_runs[:, :1])
+    p = run_param[runs]
+    s = np.moveaxis(scalars_all[p], -1, 0)
+    v = np.moveaxis(vehicle_all[p], -1, 0)
+    no_btms = (s[P_HEAT_ON] == -math.inf) & (s[P_COOL_ON] == math.inf)
+    physical = v[V_ROAD_LOAD] == 0.0
+    channel = np.isnan(run_ambient[runs])
+    same_channel = channel == channel[:, :1]
+    paper = ~np.asarray(responsive_terms(s, v), dtype=bool)
+    lean = np.all(no_btms & physical & same_channel & paper, axis=1)
+    resistive = np.any(s[P_R_BATTERY] != 0.0, axis=1)
+    table = np.any(ocv_bounds[p, 1] - ocv_bounds[p, 0] > 1, axis=1)
+    if history:
+        return np.zeros_like(lean), np.ones_like(lean), np.ones_like(lean)
+    return lean, resistive | table, table

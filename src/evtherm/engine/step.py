@@ -182,7 +182,7 @@ STEP_FUNCTIONS = (
     # responses to temperature and load (issue 11)
     "exp_small", "resistance_factor", "ocv_at_temperature", "pressure_at_elevation",
     "air_density", "drive_power", "derating", "charge_limit", "discharge_limit",
-    "current_at_power", "limit_current", "below_cutoff",
+    "current_at_power", "limit_current", "below_cutoff", "responsive_terms",
 )  # fmt: skip
 
 
@@ -366,17 +366,24 @@ def solve_current(u_oc, i0, power, r_batt, resistive):
     ``resistive`` False the caller knows ``R = 0`` (Eq. 11 only).
     """
     u_eff = u_oc - r_batt * i0
-    current_ideal = i0 + power / u_eff
     if not resistive:
-        return current_ideal, True
+        return i0 + power / u_eff, True
     disc = u_eff * u_eff - 4.0 * r_batt * power
     negative = disc < 0.0
     root = math.sqrt(0.0 if negative else disc)
     no_r = r_batt == 0.0
     r_safe = 1.0 if no_r else r_batt
-    current_root = i0 + 2.0 * power / (u_eff + root)
-    current_peak = i0 + u_eff / (2.0 * r_safe)
-    current = current_ideal if no_r else (current_peak if negative else current_root)
+    # i0 + P/u_eff (R = 0), i0 + u_eff/(2R) (the peak) or i0 + 2P/(u_eff + root): the
+    # numerator and denominator are selected first, so that one division serves the three
+    # (the same operations on the same operands: the same result to the bit)
+    twice_power = 2.0 * power
+    u_root = u_eff + root
+    twice_r = 2.0 * r_safe
+    num_r = u_eff if negative else twice_power
+    den_r = twice_r if negative else u_root
+    num = power if no_r else num_r
+    den = u_eff if no_r else den_r
+    current = i0 + num / den
     feasible = no_r | (negative ^ True)
     return current, feasible
 
@@ -438,25 +445,31 @@ def exp_small(x):
     p = 0.5 + r * p
     p = 1.0 + r * p
     p = 1.0 + r * p
+    # 2^k from the binary digits of k: powers of two, so that the product is exact and
+    # p * 2^k (k < 0: with the exact reciprocal powers) equals p / 2^-k to the bit
+    positive = k >= 0.0
     kabs = abs(k)
-    scale = 1.0
     b = kabs >= 32.0
-    scale = scale * 4294967296.0 if b else scale
+    scale = (4294967296.0 if positive else 2.3283064365386963e-10) if b else 1.0
     kabs = kabs - 32.0 if b else kabs
     b = kabs >= 16.0
-    scale = scale * 65536.0 if b else scale
+    factor = (65536.0 if positive else 1.52587890625e-05) if b else 1.0
+    scale = scale * factor
     kabs = kabs - 16.0 if b else kabs
     b = kabs >= 8.0
-    scale = scale * 256.0 if b else scale
+    factor = (256.0 if positive else 0.00390625) if b else 1.0
+    scale = scale * factor
     kabs = kabs - 8.0 if b else kabs
     b = kabs >= 4.0
-    scale = scale * 16.0 if b else scale
+    factor = (16.0 if positive else 0.0625) if b else 1.0
+    scale = scale * factor
     kabs = kabs - 4.0 if b else kabs
     b = kabs >= 2.0
-    scale = scale * 4.0 if b else scale
+    factor = (4.0 if positive else 0.25) if b else 1.0
+    scale = scale * factor
     kabs = kabs - 2.0 if b else kabs
-    scale = scale * 2.0 if kabs >= 1.0 else scale
-    return p * scale if k >= 0.0 else p / scale
+    factor = (2.0 if positive else 0.5) if kabs >= 1.0 else 1.0
+    return p * (scale * factor)
 
 
 def resistance_factor(temperature_C, ea_over_rg_K, inv_reference_K):
@@ -547,10 +560,15 @@ def current_at_power(power_W, u_oc_V, resistance_ohm):
     root = math.sqrt(0.0 if negative else disc)
     no_r = resistance_ohm == 0.0
     r_safe = 1.0 if no_r else resistance_ohm
-    current_root = 2.0 * power_W / (u_oc_V + root)
-    current_peak = u_oc_V / (2.0 * r_safe)
-    current_ideal = power_W / u_oc_V
-    return current_ideal if no_r else (current_peak if negative else current_root)
+    # P/U_oc, U_oc/(2R) or 2P/(U_oc + root): one division (see solve_current)
+    twice_power = 2.0 * power_W
+    u_root = u_oc_V + root
+    twice_r = 2.0 * r_safe
+    num_r = u_oc_V if negative else twice_power
+    den_r = twice_r if negative else u_root
+    num = power_W if no_r else num_r
+    den = u_oc_V if no_r else den_r
+    return num / den
 
 
 def limit_current(current, u_oc, r_batt, charge_W, discharge_W):
@@ -630,21 +648,7 @@ def run_constants(scalars, vehicle, c, stride, lane):
     ocv_slope = -scalars[P_ENTROPIC] if scalars[P_OCV_SHIFT] != 0.0 else 0.0
     air_from_ambient = 1.0 if vehicle[V_AIR_FROM_AMBIENT] != 0.0 else 0.0
     accessory = vehicle[V_ACCESSORY_W]
-    losses = (
-        vehicle[V_LOSS_NOLOAD_W] != 0.0
-        or vehicle[V_LOSS_LINEAR] != 0.0
-        or vehicle[V_LOSS_QUADRATIC] != 0.0
-    )
-    responsive = (
-        ea_over_rg != 0.0
-        or ocv_slope != 0.0
-        or scalars[P_CUTOFF_V] > 0.0
-        or scalars[P_CHARGE_LIMIT_W] > 0.0
-        or scalars[P_DISCHARGE_LIMIT_W] > 0.0
-        or air_from_ambient != 0.0
-        or accessory != 0.0
-        or losses
-    )
+    responsive = responsive_terms(scalars, vehicle)
     c[K_RESPONSIVE * stride + lane] = 1.0 if responsive else 0.0
     c[K_EA_OVER_RG * stride + lane] = ea_over_rg
     c[K_INV_T_REF * stride + lane] = 1.0 / (scalars[P_T_REF] + KELVIN_OFFSET)
@@ -669,6 +673,24 @@ def run_constants(scalars, vehicle, c, stride, lane):
     c[K_PRESSURE * stride + lane] = pressure_at_elevation(vehicle[V_ELEVATION_M])
     c[K_AIR_DENSITY * stride + lane] = vehicle[V_AIR_DENSITY]
     c[K_INV_AIR_DENSITY * stride + lane] = 1.0 / vehicle[V_AIR_DENSITY]
+
+
+def responsive_terms(scalars, vehicle):
+    """True when some response to temperature and load (issue 11) is on: the run then takes
+    the responsive version of :func:`row`. Works on one parameter set's vectors and on
+    columns of many (``scalars[P_X]`` an array: the lock-step batch chooses its versions)."""
+    return (
+        (scalars[P_ACTIVATION_ENERGY] / GAS_CONSTANT_J_MOL_K != 0.0)
+        | ((scalars[P_OCV_SHIFT] != 0.0) & (scalars[P_ENTROPIC] != 0.0))
+        | (scalars[P_CUTOFF_V] > 0.0)
+        | (scalars[P_CHARGE_LIMIT_W] > 0.0)
+        | (scalars[P_DISCHARGE_LIMIT_W] > 0.0)
+        | (vehicle[V_AIR_FROM_AMBIENT] != 0.0)
+        | (vehicle[V_ACCESSORY_W] != 0.0)
+        | (vehicle[V_LOSS_NOLOAD_W] != 0.0)
+        | (vehicle[V_LOSS_LINEAR] != 0.0)
+        | (vehicle[V_LOSS_QUADRATIC] != 0.0)
+    )
 
 
 def row(
