@@ -22,7 +22,7 @@ from .engine.layout import ocv_table, option_codes, pack_scalars, pack_vehicle
 from .errors import InfeasibleError, InputError
 from .params import Params, load_params
 from .thermal import heat_terms_W
-from .vehicle import acceleration_backward, pressure_at_elevation_Pa, slope
+from .vehicle import pressure_at_elevation_Pa, slope, step_motion
 
 TIMESERIES_COLUMNS = [
     "time_s", "speed_mps", "accel_mps2", "force_N", "current_A", "voltage_V", "power_W",
@@ -201,7 +201,8 @@ def simulate(
     if not (math.isfinite(soc0) and 0.0 <= soc0 <= 100.0):
         raise InputError(f"soc0_pct = {soc0_pct!r}: expected a value in [0, 100]")
 
-    accel = acceleration_backward(time_s, speed)
+    # the row speed and acceleration of the parameter set's convention (paper or interval)
+    speed_row, accel = step_motion(time_s, speed, bool(params.vehicle.interval_speed))
     sin_g, cos_g = slope(grade)
     sin_g, cos_g, wind_arr, g_stride = _grade_channels(n, sin_g, cos_g, wind)
     if cycle.aux_power_W is not None:
@@ -229,7 +230,7 @@ def simulate(
     out = np.empty((L.N_OUTPUTS, n))
     summary_vector = np.empty(L.N_SUMMARY)
     rows, status, infeasible_row, floor_row = engine_compile.kernel("run", jit, steps=n)(
-        time_s, speed, accel, sin_g, cos_g, wind_arr, g_stride, extra, extra_stride,
+        time_s, speed_row, accel, sin_g, cos_g, wind_arr, g_stride, extra, extra_stride,
         aux_current, aux_stride, ambient, 1, pressure, pressure_stride, measured, use_measured,
         btms_enable, btms_stride,
         ocv_table(params), scalars, pack_vehicle(params), float(t0_C), soc0,
@@ -325,6 +326,13 @@ class _ColumnBuilder:
                 th.heat_offset_W,
             ),  # fmt: skip
             "heat_btms_W": out[L.O_BTMS_HEAT],
+            # the coolant loop's conduction while cooling, -UA_cool (T - T_coolant): heat into
+            # the pack like heat_btms_W, so that the heat columns sum to C dT/dt
+            "heat_coolant_W": np.where(
+                out[L.O_MODE] == L.MODE_COOL,
+                -params.btms.cooling_conductance_W_K * (temperature - params.btms.coolant_C),
+                0.0,
+            ),
             "btms_power_W": out[L.O_BTMS_ELEC],
             "btms_mode": out[L.O_MODE].astype(np.int8),
             "eta_per_s": out[L.O_ETA],
@@ -367,7 +375,7 @@ def _parameter_scale(params: Params) -> float:
         cached = max(
             abs(th.resistance_ohm), abs(th.entropic_V_K), abs(th.heat_offset_W),
             abs(th.conductance_W_K) + abs(params.btms.cooling_conductance_W_K),
-            abs(bt.resistance_ohm),
+            abs(bt.resistance_ohm), abs(params.btms.coolant_C),
         )  # fmt: skip
         object.__setattr__(params, "_guard_scale", float(cached))
     return cached

@@ -32,6 +32,8 @@ from .stages import (
     FORCE_KEYS,
     JOINT_KEYS,
     LOG_FLOOR,
+    LOSS_KEYS,
+    LOSS_POSITIVE,
     MASS,
     PAPER_FREE,
     POSITIVE_KEYS,
@@ -42,6 +44,9 @@ from .stages import (
     fit_force,
     fit_thermal_linear,
     fit_vehicle_current,
+    fit_vehicle_losses,
+    loss_candidates,
+    loss_form,
     model_force,
 )
 from .thermal import KERNEL_KEYS, fit_thermal, start_values
@@ -58,7 +63,15 @@ RELATIVE_ERROR_LIMIT = 1.0
 #: Positive parameters for which zero is a physical value (no auxiliary load): driven to their
 #: floor by the data, they are fixed there; any other positive parameter driven to zero is
 #: not resolved and keeps its base value.
-ZERO_ALLOWED = ("powertrain.aux_current_A",)
+ZERO_ALLOWED = (
+    "powertrain.aux_current_A",
+    "powertrain.loss_quadratic_per_W",
+    "powertrain.loss_linear",
+    "powertrain.accessory_power_W",
+    "powertrain.loss_noload_W",
+)
+#: Weight of each drive's charge (energy) in the vehicle+losses fit.
+ENERGY_WEIGHT = 3.0
 #: Sample spacing at which the thermal stage compares model and measurement [s].
 THERMAL_OBSERVE_EVERY_S = 1.0
 
@@ -140,7 +153,7 @@ def parse_free(text: str | Sequence[str] | None) -> list[str] | None:
         return None
     items = text.split(",") if isinstance(text, str) else list(text)
     keys = [k.strip() for k in items if k.strip()]
-    allowed = set(JOINT_KEYS) | set(KERNEL_KEYS) | set(BATTERY_KEYS)
+    allowed = set(JOINT_KEYS) | set(KERNEL_KEYS) | set(BATTERY_KEYS) | set(LOSS_KEYS)
     for k in keys:
         split_key(k)  # unknown key: ParameterError with a suggestion
         if k not in allowed:
@@ -155,11 +168,17 @@ def default_free(params: Params) -> list[str]:
     """The default candidate free set for ``params`` (:data:`DEFAULT_FREE`).
 
     ``battery.voltage_V`` is left out when the set has a voltage curve (the constant is then
-    not used by the model).
+    not used by the model). A set whose powertrain is the loss polynomial of issue 11
+    (:func:`~evtherm.identify.stages.loss_form`) has the loss stage's candidates instead of the
+    paper's auxiliary current and efficiencies (:func:`~evtherm.identify.stages.
+    loss_candidates`: the vehicle in its own form, c1, c2 and the constant load).
     """
     keys = list(DEFAULT_FREE)
     if params.battery.voltage_curve is not None:
         keys.remove(VOLTAGE)
+    if loss_form(params):
+        keys = [k for k in keys if k not in (*CURRENT_KEYS, *FORCE_KEYS)]
+        keys = loss_candidates(params) + keys
     return keys
 
 
@@ -216,6 +235,12 @@ def not_identified(
                 "for it: these data do not resolve it"
             )
             return k, why, None
+        if k in LOG_FLOOR and value <= 1.01 * LOG_FLOOR[k]:
+            why = (
+                f"the {stage.stage} fit drives it to zero ({value:.3g}, the floor of its log "
+                "coordinate), a physical value for it: fixed at 0"
+            )
+            return k, why, 0.0
         why = (
             f"its {stage.stage} estimate is held at the bound {value:.4g}: the unconstrained "
             "optimum is not physical, the bound is the closest physical value"
@@ -247,8 +272,18 @@ def not_identified(
         )
     # a positive quantity known to no better than its own size is not identified (for a signed
     # one such as the entropic coefficient or the heat offset, it is only compatible with zero)
-    positive = [k for k in names if k in POSITIVE_KEYS]
+    positive = [k for k in names if k in POSITIVE_KEYS or k in LOSS_POSITIVE]
     loose = max(positive, key=rel) if positive else None
+    if loose is not None and rel(loose) > RELATIVE_ERROR_LIMIT and loose in ZERO_ALLOWED:
+        return (
+            loose,
+            (
+                f"its {stage.stage} estimate ({stage.values[loose]:.3g}) is below its standard "
+                f"error ({stage.stderr[loose]:.3g}): compatible with zero, a physical value "
+                "for it: fixed at 0"
+            ),
+            0.0,
+        )
     if loose is not None and rel(loose) > RELATIVE_ERROR_LIMIT:
         return (
             loose,
@@ -293,12 +328,22 @@ def _prune(fit, free: list[str], prune: bool, out: Identification, params: Param
     return stage, params
 
 
+#: Channels that are not stage inputs but are carried along in ``DriveArrays.meta``: the A/C
+#: power and coolant temperatures for the actuator masks, the elevation for the air density.
+META_CHANNELS = ("ac_power_W", "elevation_m")
+
+
 def _measured_channels(drive, arrays: DriveArrays) -> DriveArrays:
-    """Carry the A/C power (not a stage channel) along for the actuator masks."""
+    """Carry :data:`META_CHANNELS` along (finite ones only)."""
     frame = getattr(drive, "data", None)
-    if frame is not None and "ac_power_W" in frame.columns:
-        arrays.meta = dict(arrays.meta)
-        arrays.meta["ac_power_W"] = frame["ac_power_W"].to_numpy(dtype=float)
+    if frame is None:
+        return arrays
+    for name in META_CHANNELS:
+        if name in frame.columns:
+            x = frame[name].to_numpy(dtype=float)
+            if np.isfinite(x).all():
+                arrays.meta = dict(arrays.meta)
+                arrays.meta[name] = x
     return arrays
 
 
@@ -320,6 +365,8 @@ def identify(
     current_loss: str = "linear",
     check: bool = True,
     observe_every_s: float | None = THERMAL_OBSERVE_EVERY_S,
+    modelled_actuators: Sequence[str] = (),
+    energy_weight: float = ENERGY_WEIGHT,
 ) -> Identification:
     """Identify the model's parameters from measured drives, stage by stage.
 
@@ -367,7 +414,16 @@ def identify(
     check : bool, optional
         Run the consistency check on the identified set (``Identification.check``).
     observe_every_s : float, optional
-        Spacing at which the thermal stage compares model and measurement [s].
+        Spacing at which the thermal and the vehicle+losses stages compare model and
+        measurement [s].
+    modelled_actuators : sequence of str, optional
+        Actuators (``"cooling"``, ``"heating"``: :data:`evtherm.identify.screen.ACTUATORS`)
+        the thermal model has, whose spans are then not masked: the hook for the cabin and
+        pack heat-path model of issue 12 (none today; ``heating_input`` implies
+        ``"heating"``).
+    energy_weight : float, optional
+        Weight of each drive's charge in the vehicle+losses fit (one residual per drive; see
+        :func:`~evtherm.identify.stages.fit_vehicle_losses`).
 
     Returns
     -------
@@ -421,6 +477,15 @@ def identify(
             current = current.with_values({k: v}, source=_source(stage, k, names))
         out.stages.append(stage)
 
+    losses = loss_form(params) or any(k in free for k in LOSS_KEYS if k not in FORCE_KEYS)
+    loss_free: list[str] = []
+    free_before = list(free)
+    if losses:
+        # with a force channel the force stage keeps the vehicle; the loss stage the rest
+        has_force = any(d.has("force_N") for d in arrays)
+        moved = [k for k in LOSS_KEYS if not (has_force and k in FORCE_KEYS)]
+        loss_free = [k for k in moved if k in free]
+        free = [k for k in free if k not in moved]
     vehicle_free = [k for k in FORCE_KEYS if k in free]
     current_free = [k for k in CURRENT_KEYS if k in free]
     thermal_free = [k for k in KERNEL_KEYS if k in free]
@@ -486,8 +551,52 @@ def identify(
                 )  # fmt: skip
                 if stage is not None:
                     apply(stage, used)
-    elif not vehicle_free and not any(k in free for k in CURRENT_KEYS):
+    elif not vehicle_free and not any(k in free for k in CURRENT_KEYS) and not losses:
         out.skipped.setdefault("current", "no current-model parameter free")
+    if losses and loss_free:
+        if not with_current:
+            out.skipped["vehicle+losses"] = "no drive has a current_A channel"
+        elif loss_free:
+            used = usable("vehicle+losses", with_current, "current_A", "speed_mps")
+            if not used:
+                out.skipped["vehicle+losses"] = (
+                    "no drive has a usable current and speed: "
+                    + "; ".join(f"{n}: {r}" for n, r in out.left_out["vehicle+losses"].items())
+                )
+            else:
+                pt = current.powertrain
+                acc, c0 = "powertrain.accessory_power_W", "powertrain.loss_noload_W"
+                if acc in loss_free and c0 not in loss_free and pt.loss_noload_W != 0.0:
+                    # one constant at every sample: fitted as the accessory load (c0 held at 0
+                    # would otherwise bound the sum from below)
+                    total = pt.loss_noload_W + pt.accessory_power_W
+                    current = current.with_values(
+                        {c0: 0.0},
+                        source=(
+                            "evtherm fit: carried by powertrain.accessory_power_W (c0 and the "
+                            "accessories act at every sample; the fit gives their sum)"
+                        ),
+                    )
+                    current = current.with_values({acc: total}, source="start value: c0 + "
+                                                  "accessories of the base set")  # fmt: skip
+                    out.notes.append(
+                        f"{c0} ({pt.loss_noload_W:g} W) moved into {acc}: both act at every "
+                        "sample, so the data give only their sum, fitted as the accessory load"
+                    )
+                say(f"stage 1+2/3, vehicle+losses: {', '.join(loss_free)} from {len(used)} "
+                    "drive(s)")  # fmt: skip
+                stage, current = _prune(
+                    lambda f, p: fit_vehicle_losses(
+                        used, p, f, bounds, loss=current_loss, observe_every_s=observe_every_s,
+                        energy_weight=energy_weight,
+                    ),
+                    loss_free, prune, out, current,
+                )  # fmt: skip
+                if stage is not None:
+                    apply(stage, used)
+                if not with_force:
+                    out.skipped["force"] = "no force_N channel: vehicle fitted with the loss model"
+    free = free_before
 
     battery_free = [k for k in BATTERY_KEYS if k in free]
     if battery_free:
@@ -516,7 +625,9 @@ def identify(
         if with_temp:
             with_temp = usable("thermal", with_temp, "current_A", "temperature_C")
         if with_temp and mask_actuators and thermal_method == "output-error":
-            with_temp, masked = thermal_pieces(with_temp, heating_modelled=heating_input)
+            with_temp, masked = thermal_pieces(
+                with_temp, heating_modelled=heating_input, modelled=tuple(modelled_actuators)
+            )
             out.masked += masked
         if not with_temp:
             why = "no drive has a usable temperature_C and current_A"
