@@ -15,6 +15,36 @@ CYCLES_DIR = SHARED_DATA / "cycles"
 LEAF_YAML = SHARED_DATA / "fastsim-vehicles" / "2016 Nissan Leaf 30 kWh thrml.yaml"
 
 
+#: Every response to temperature and load of issue 11 off: with these values a parameter set
+#: runs the paper's model (the default preset has them on).
+RESPONSES_OFF = {
+    "battery.activation_energy_J_mol": 0.0,
+    "battery.ocv_temperature_shift": 0.0,
+    "battery.cutoff_voltage_V": 0.0,
+    "battery.charge_power_limit_W": 0.0,
+    "battery.discharge_power_limit_W": 0.0,
+    "powertrain.loss_noload_W": 0.0,
+    "powertrain.loss_linear": 0.0,
+    "powertrain.loss_quadratic_per_W": 0.0,
+    "powertrain.accessory_power_W": 0.0,
+    "vehicle.air_density_from_ambient": 0.0,
+}
+#: The physical force form (Eq. 9, 10) instead of the preset's coast-down coefficients.
+PHYSICAL_FORM = {
+    "vehicle.road_load_A_N": None,
+    "vehicle.road_load_B_N_per_mps": None,
+    "vehicle.road_load_C_N_per_mps2": None,
+    "vehicle.rolling_resistance": 0.009,
+}
+
+
+def paper_terms(params, **values):
+    """``params`` with every issue-11 response off and the physical force form (plus
+    ``values``, parameter keys with ``__`` for ``.``): the paper's model on that vehicle."""
+    extra = {k.replace("__", "."): v for k, v in values.items()}
+    return params.with_values({**RESPONSES_OFF, **PHYSICAL_FORM, **extra})
+
+
 def median_time(fn, repeats: int, *, setup=None, warmup: int = 1) -> float:
     """Median wall time of ``fn()`` over ``repeats`` calls [s] (``setup()`` untimed before each)."""
     for _ in range(warmup):

@@ -18,7 +18,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import CYCLES_DIR, fmt_time, machine_line, median_time, smoke_flag  # noqa: E402
+from _common import (  # noqa: E402
+    CYCLES_DIR,
+    fmt_time,
+    machine_line,
+    median_time,
+    paper_terms,
+    smoke_flag,
+)
 
 
 def main() -> int:
@@ -37,11 +44,15 @@ def main() -> int:
     print(machine_line())
     udds = read_cycle_file(CYCLES_DIR / "udds.csv")
     base = load_params("nissan-leaf-2013")
+    # targets (issues 10, 11; 2 threads, summaries): >= 150 M/s at constant voltage and >= 100
+    # M/s with the preset's curve (the paper's model: responses off, physical force form), and
+    # >= 100 M/s for the default preset with every issue-11 response on
     variants = {
-        "constant voltage": base.with_values(
-            {"battery.voltage_curve": None, "battery.resistance_ohm": 0.0}
+        "constant voltage": paper_terms(
+            base, battery__voltage_curve=None, battery__resistance_ohm=0.0
         ),
-        "preset (voltage curve, R)": base,
+        "preset curve and R": paper_terms(base),
+        "default preset, every term on": base,
     }
     drives = pack_drives([udds])
     n_steps = runs * len(udds)

@@ -23,6 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import (  # noqa: E402
     CYCLES_DIR,
     LEAF_YAML,
+    PHYSICAL_FORM,
+    RESPONSES_OFF,
     fmt_time,
     machine_line,
     median_time,
@@ -68,8 +70,12 @@ def equivalent_params(values: dict):
 
     mass = values["mass_kg"]
     wheel_mass_kg = 4 * values["wheel_inertia_kg_m2"] / WHEEL_RADIUS_M**2
+    # the paper's model (every issue-11 response off, the physical force form) on the FastSim
+    # vehicle; the default preset's responses have their own line (preset_timing)
     return load_params("nissan-leaf-2013").with_values(
         {
+            **RESPONSES_OFF,
+            **PHYSICAL_FORM,
             "vehicle.mass_kg": mass,
             "vehicle.rotating_mass_factor": 1.0 + wheel_mass_kg / mass,
             "vehicle.rolling_resistance": values["wheel_rr_coef"],
@@ -149,6 +155,16 @@ def evtherm_timings(cycle, params, repeats: int) -> dict:
     }
 
 
+def preset_timing(cycle, repeats: int) -> float:
+    """``simulate(cycle, "nissan-leaf-2013").summary``: the default preset, every issue-11
+    response on (target <= 60 us on UDDS)."""
+    from evtherm import load_params, simulate
+
+    preset = load_params("nissan-leaf-2013")
+    simulate(cycle, preset)
+    return median_time(lambda: simulate(cycle, preset).summary, repeats)
+
+
 def report(title: str, n_steps: int, baseline: float | None, timings: dict) -> None:
     print(f"\n{title} ({n_steps} steps)")
     if baseline is not None:
@@ -174,8 +190,19 @@ def main() -> int:
     repeats = 1 if smoke else 31
     baseline, note = fastsim_timing(CYCLES_DIR / "udds.csv", 1 if smoke else 15)
     print(note)
+    timings = evtherm_timings(udds, params, repeats)
     report("UDDS, FastSim 2016 Leaf vs equivalent evtherm vehicle", len(udds), baseline,
-           evtherm_timings(udds, params, repeats))  # fmt: skip
+           timings)  # fmt: skip
+    sim = timings["simulate()"]
+    line = f"  target simulate() <= 40 us: {'met' if sim <= 40e-6 else 'MISSED'}"
+    if baseline is not None:
+        line += f"; >= 750x SimDrive.run(): {'met' if baseline / sim >= 750 else 'MISSED'}"
+    print(line)
+    preset = preset_timing(udds, repeats * 3)
+    print(
+        f"  evtherm simulate(), default preset nissan-leaf-2013 (every issue-11 term on): "
+        f"{fmt_time(preset)}; target <= 60 us: {'met' if preset <= 60e-6 else 'MISSED'}"
+    )
     if smoke:
         return 0
     long = long_drive(3 * 3600.0, 10.0)
@@ -185,8 +212,11 @@ def main() -> int:
                    delimiter=",", header="time_seconds,speed_meters_per_second,grade",
                    comments="")  # fmt: skip
         baseline_long, _ = fastsim_timing(path, 3)
+    timings = evtherm_timings(long, params, 11)
     report("3 h at 10 Hz (UDDS repeated, resampled)", len(long), baseline_long,
-           evtherm_timings(long, params, 11))  # fmt: skip
+           timings)  # fmt: skip
+    sim = timings["simulate()"]
+    print(f"  target simulate() <= 3 ms: {'met' if sim <= 3e-3 else 'MISSED'} ({fmt_time(sim)})")
     return 0
 
 

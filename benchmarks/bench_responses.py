@@ -21,7 +21,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import CYCLES_DIR, fmt_time, machine_line, median_time, smoke_flag  # noqa: E402
+from _common import (  # noqa: E402
+    CYCLES_DIR,
+    RESPONSES_OFF,
+    fmt_time,
+    machine_line,
+    median_time,
+    smoke_flag,
+)
 
 ALL_ON = {
     "battery.activation_energy_J_mol": 30000.0,
@@ -54,7 +61,11 @@ def main() -> int:
     print(machine_line())
     udds = read_cycle_file(CYCLES_DIR / "udds.csv")
     base = load_params("nissan-leaf-2013")
-    variants = {"every term off": base, "every term on": base.with_values(ALL_ON)}
+    # the default preset has the responses on: "off" switches each of them off explicitly
+    variants = {
+        "every term off": base.with_values(RESPONSES_OFF),
+        "every term on": base.with_values(ALL_ON),
+    }
     drives = pack_drives([udds])
     n_steps = runs * len(udds)
     x = np.random.default_rng(0).random(n_steps)

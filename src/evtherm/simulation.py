@@ -254,7 +254,9 @@ def simulate(
         frame = None
         soc = out[L.O_SOC]
         if summary_vector[L.S_SOC_MAX] > 100.0 + 1e-9 or soc.min() < -1e-9:
-            guards.soc_warnings(soc, time_s[:rows], warnings)
+            guards.soc_warnings(
+                soc, time_s[:rows], warnings, stopped_at_floor=status_name == "soc-floor"
+            )
     else:
         # something is not finite or not physical: the guard finds the first such row in any
         # column (derived ones included) and cuts the run before it
