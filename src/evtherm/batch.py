@@ -560,11 +560,9 @@ def _run(
     n_runs = run_param.size
     max_steps = int(np.max(np.diff(drives.offsets)))
     full = outputs == "full"
-    out = (
-        np.full((n_runs, core.N_OUTPUTS, max_steps), np.nan)
-        if full
-        else np.empty((1, core.N_OUTPUTS, 1))
-    )
+    # histories: the kernels write rows [0, rows) of each run; the rest is set to NaN after
+    # them (only for the runs that stop early or have a shorter drive), not prefilled
+    out = np.empty((n_runs, core.N_OUTPUTS, max_steps) if full else (1, core.N_OUTPUTS, 1))
     raw = np.zeros((n_runs, core.N_SUMMARY))
     if threads is not None and jit:
         import numba
@@ -628,6 +626,8 @@ def _run(
     rows = raw[:, core.S_ROWS].astype(np.int64)
     histories = None
     if full:
+        for r in np.flatnonzero(rows < max_steps):
+            out[r, :, rows[r] :] = np.nan
         histories = {name: out[:, k, :] for name, k in HISTORY_NAMES.items()}
     return BatchResult(
         frame, histories, rows, drives, run_param, run_drive, raw, packed.interval_speed[run_param]

@@ -175,7 +175,7 @@ KM_PER_M = 1.0 / 1000.0
 
 #: The functions :mod:`.compile` compiles with ``inline="always"`` into every kernel.
 STEP_FUNCTIONS = (
-    "phi_series", "phi", "temperature_step", "segment_index", "interp_segment",
+    "min_of", "max_of", "phi_series", "phi", "temperature_step", "segment_index", "interp_segment",
     "interp_offset", "thermostat", "btms_terms", "traction_force", "traction_power",
     "battery_demand", "solve_current", "cv_clip", "terminal_voltage", "heat_coefficients",
     "run_constants", "row", "advance", "distance_step",
@@ -184,6 +184,20 @@ STEP_FUNCTIONS = (
     "air_density", "drive_power", "derating", "charge_limit", "discharge_limit",
     "current_at_power", "limit_current", "below_cutoff", "responsive_terms",
 )  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------------
+# Selects
+# --------------------------------------------------------------------------------------------
+def min_of(a, b):
+    """``min(a, b)`` of Python (``a`` unless ``b < a``) as one select. numba's ``min`` of a
+    value and a constant kept the lock-step loop over lanes from vectorising."""
+    return b if b < a else a
+
+
+def max_of(a, b):
+    """``max(a, b)`` of Python (``a`` unless ``b > a``) as one select (see :func:`min_of`)."""
+    return b if b > a else a
 
 
 # --------------------------------------------------------------------------------------------
@@ -396,7 +410,7 @@ def cv_clip(current, u_oc, r_batt, v_max):
     """
     cv_phase = (current < 0.0) & (r_batt > 0.0) & (u_oc - r_batt * current > v_max)
     r_safe = r_batt if r_batt > 0.0 else 1.0
-    current_cv = min((u_oc - v_max) / r_safe, 0.0)
+    current_cv = min_of((u_oc - v_max) / r_safe, 0.0)
     return (current_cv if cv_phase else current), cv_phase
 
 
@@ -428,7 +442,7 @@ def exp_small(x):
     exact scale ``2^k`` built from its binary digits with selects (powers of two multiply
     exactly). Within a few ulp of ``numpy.exp`` (``tests/test_engine_step.py``).
     """
-    x = min(max(x, -EXP_SMALL_LIMIT), EXP_SMALL_LIMIT)
+    x = min_of(max_of(x, -EXP_SMALL_LIMIT), EXP_SMALL_LIMIT)
     k = (x * INV_LN2 + ROUND_MAGIC) - ROUND_MAGIC
     r = (x - k * LN2_HI) - k * LN2_LO
     p = 1.0 / 6227020800.0
@@ -518,7 +532,7 @@ def derating(temperature_C, cold_C, warm_C, cold_fraction):
     ``warm_C``, linear between. Twin: :func:`evtherm.bms.temperature_derating`."""
     span = warm_C - cold_C
     ramp = span > 0.0
-    x_ramp = min(max((temperature_C - cold_C) / (span if ramp else 1.0), 0.0), 1.0)
+    x_ramp = min_of(max_of((temperature_C - cold_C) / (span if ramp else 1.0), 0.0), 1.0)
     x_step = 1.0 if temperature_C >= warm_C else 0.0
     x = x_ramp if ramp else x_step
     return cold_fraction + (1.0 - cold_fraction) * x
@@ -530,7 +544,7 @@ def charge_limit(soc_pct, temperature_C, limit_W, taper_soc_pct, cold_C, warm_C,
     Twin: :func:`evtherm.bms.charge_power_limit_W`."""
     span = 100.0 - taper_soc_pct
     ramp = span > 0.0
-    s_ramp = min(max((100.0 - soc_pct) / (span if ramp else 1.0), 0.0), 1.0)
+    s_ramp = min_of(max_of((100.0 - soc_pct) / (span if ramp else 1.0), 0.0), 1.0)
     s_step = 1.0 if soc_pct < 100.0 else 0.0
     share = s_ramp if ramp else s_step
     limit = limit_W * share * derating(temperature_C, cold_C, warm_C, cold_fraction)
@@ -545,7 +559,7 @@ def discharge_limit(soc_pct, temperature_C, limit_W, taper_soc_pct, floor_pct, f
     Twin: :func:`evtherm.bms.discharge_power_limit_W`."""
     span = taper_soc_pct - floor_pct
     ramp = span > 0.0
-    s_ramp = min(max((soc_pct - floor_pct) / (span if ramp else 1.0), 0.0), 1.0)
+    s_ramp = min_of(max_of((soc_pct - floor_pct) / (span if ramp else 1.0), 0.0), 1.0)
     s_step = 1.0 if soc_pct > floor_pct else 0.0
     share = floor_fraction + (1.0 - floor_fraction) * (s_ramp if ramp else s_step)
     limit = limit_W * share * derating(temperature_C, cold_C, warm_C, cold_fraction)
