@@ -55,7 +55,7 @@ PAPER_SEQUENCE_RAMP_S = 20.0
 
 _CHANNELS = (
     "grade", "ambient_C", "wind_mps", "current_A", "aux_power_W", "aux_current_A", "btms_enable",
-    "elevation_m",
+    "elevation_m", "heat_W",
 )  # fmt: skip
 
 
@@ -87,6 +87,9 @@ class Cycle:
         Elevation above sea level [m]: the air pressure of the air density when
         ``vehicle.air_density_from_ambient = 1`` (else ``vehicle.elevation_m``). The grade is
         its own channel.
+    heat_W : numpy.ndarray or None
+        Heat into the pack from outside its own balance [W] (measured, e.g. the share of a
+        heater loop), added to the pack's heat balance.
     until_empty : bool
         A synthetic drive that should run until the SOC floor (its length is only a cap).
     """
@@ -103,6 +106,7 @@ class Cycle:
     aux_current_A: np.ndarray | None = None
     btms_enable: np.ndarray | None = None
     elevation_m: np.ndarray | None = None
+    heat_W: np.ndarray | None = None
     until_empty: bool = False
     meta: dict = field(default_factory=dict)
 
@@ -422,7 +426,8 @@ def read_cycle_file(path: str | Path) -> Cycle:
         cyc = Cycle(
             time_s - time_s[0], speed, name=path.stem, grade=grade,
             ambient_C=column("ambient_c", "ambient_C"), wind_mps=column("wind_mps", "wind_mps"),
-            elevation_m=column("elevation_m", "elevation_m"), description=f"from {path.name}",
+            elevation_m=column("elevation_m", "elevation_m"), heat_W=column("heat_w", "heat_W"),
+            description=f"from {path.name}",
         )  # fmt: skip
     except InputError as exc:  # name the file, not only the drive
         raise DataError(str(exc).replace(f"{path.stem}: ", f"{path}: ", 1)) from None
@@ -644,6 +649,7 @@ def drive_cycle(drive, use_aux: bool = True) -> Cycle:
         ambient_C=drive.ambient_C,
         current_A=drive.current_A,
         aux_power_W=drive.aux_power_W if use_aux else None,
+        heat_W=getattr(drive, "heat_W", None),
     )
 
 
@@ -662,4 +668,5 @@ def _trim(cyc: Cycle, duration_s: float | None) -> Cycle:
         ambient_C=cut(cyc.ambient_C), wind_mps=cut(cyc.wind_mps), current_A=cut(cyc.current_A),
         aux_power_W=cut(cyc.aux_power_W), aux_current_A=cut(cyc.aux_current_A),
         btms_enable=cut(cyc.btms_enable), elevation_m=cut(cyc.elevation_m),
+        heat_W=cut(cyc.heat_W),
     )  # fmt: skip

@@ -227,12 +227,16 @@ def simulate(
     else:
         btms_enable, btms_stride = _ONE, 0
     pressure, pressure_stride = pressure_channel(cycle)
+    if cycle.heat_W is not None:
+        heat, heat_stride = np.ascontiguousarray(cycle.heat_W, dtype=float), 1
+    else:
+        heat, heat_stride = _ZERO, 0
     out = np.empty((L.N_OUTPUTS, n))
     summary_vector = np.empty(L.N_SUMMARY)
     rows, status, infeasible_row, floor_row = engine_compile.kernel("run", jit, steps=n)(
-        time_s, speed_row, accel, sin_g, cos_g, wind_arr, g_stride, extra, extra_stride,
-        aux_current, aux_stride, ambient, 1, pressure, pressure_stride, measured, use_measured,
-        btms_enable, btms_stride,
+        time_s, speed_row, accel, sin_g, cos_g, wind_arr, g_stride, extra, extra_stride, heat,
+        heat_stride, aux_current, aux_stride, ambient, 1, pressure, pressure_stride, measured,
+        use_measured, btms_enable, btms_stride,
         ocv_table(params), scalars, pack_vehicle(params), float(t0_C), soc0,
         integrator_code, on_infeasible_code,
         True if stop_at_floor is None else bool(stop_at_floor), out, True, summary_vector,
@@ -263,6 +267,12 @@ def simulate(
         frame = build()
         status_name = guards.finish_run(frame, status_name, warnings, cycle.name)
     _physics_warnings(summary_vector, time_s, params, warnings)
+    if params.hvac.enabled and cycle.aux_power_W is not None and np.any(cycle.aux_power_W):
+        warnings.append(
+            "hvac_double_count: the drive's aux_power_W channel (a logged heater and A/C?) is "
+            "drawn on top of the modelled climate control (hvac.enabled = 1); evtherm validate "
+            "--hvac model leaves the logged channel out"
+        )
     if frame is None:
         _limit_warnings(time_s[:rows], out[L.O_LIMIT], out[L.O_SOC], summary_vector, warnings)
     else:
@@ -303,7 +313,7 @@ class _ColumnBuilder:
         )
         r_factor = out[L.O_R_FACTOR]
         limit = out[L.O_LIMIT]
-        return {
+        columns = {
             "time_s": self.time_s,
             "speed_mps": self.speed,
             "accel_mps2": self.accel,
@@ -343,7 +353,14 @@ class _ColumnBuilder:
             "air_density_kg_m3": out[L.O_AIR_DENSITY],
             "regen_limited": (limit == L.LIMIT_REGEN).astype(np.int8),
             "trace_miss": (limit == L.LIMIT_TRACE_MISS).astype(np.int8),
+            # the cabin and its climate control (issue 12): 0 with the cabin off (cabin_C below)
+            "hvac_power_W": out[L.O_HVAC_ELEC],
+            "hvac_heat_W": out[L.O_HVAC_HEAT],
+            "heat_to_pack_W": out[L.O_HEAT_TO_PACK],
         }
+        if params.hvac.enabled:
+            columns["cabin_C"] = out[L.O_CABIN]
+        return columns
 
 
 #: Magnitudes below which the derived columns (products of two or three outputs) of a run
@@ -502,6 +519,9 @@ def summarise(sv, time_s, params: Params, cycle: Cycle, status: str, warnings: l
     summary["current_min_A"] = float(sv[L.S_CURRENT_MIN])
     summary["current_rms_A"] = math.sqrt(sv[L.S_CURRENT_SQ_SUM] / rows)
     summary["btms_energy_kWh"] = float(sv[L.S_BTMS_ENERGY_J]) / 3.6e6
+    summary["hvac_energy_kWh"] = float(sv[L.S_HVAC_ENERGY_J]) / 3.6e6
+    cabin_last = float(sv[L.S_CABIN_LAST])
+    summary["cabin_final_C"] = cabin_last if math.isfinite(cabin_last) else None
     summary["trace_miss_s"] = float(sv[L.S_TRACE_MISS_S])
     summary["regen_limited_s"] = float(sv[L.S_REGEN_LIMITED_S])
     summary["preset"] = params.name

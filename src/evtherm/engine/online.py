@@ -14,6 +14,8 @@ from .layout import (
     C_INTERVAL,
     C_USE_MEASURED,
     INTEGRATOR_EXACT,
+    K_CAB_INITIAL,
+    K_CABIN,
     K_CUTOFF_V,
     K_I0,
     K_RESPONSIVE,
@@ -22,12 +24,16 @@ from .layout import (
     LIMIT_REGEN,
     LIMIT_TRACE_MISS,
     X_BTMS_ELEC,
+    X_CAB_ETA,
+    X_CAB_TAU,
+    X_CABIN,
     X_CHARGE_AH,
     X_CURRENT,
     X_DISTANCE_KM,
     X_ENERGY_WH,
     X_ETA,
     X_ETA_NEG_COUNT,
+    X_HVAC_ELEC,
     X_INFEASIBLE_COUNT,
     X_LIMIT,
     X_MODE,
@@ -49,7 +55,16 @@ from .layout import (
     X_TIME_S,
     X_VOLTAGE,
 )
-from .step import advance, below_cutoff, distance_step, interp_offset, phi, row
+from .step import (
+    advance,
+    below_cutoff,
+    cabin_step,
+    cabin_terms,
+    distance_step,
+    interp_offset,
+    phi,
+    row,
+)
 
 FLAG_SOC_FLOOR = 1
 FLAG_INFEASIBLE = 2
@@ -111,6 +126,10 @@ def online_step(state, config, ocv_table_V, value, ambient_C, dt_s, grade, wind_
     interval = config[C_INTERVAL] > 0.0 and not use_measured
     speed = 0.0 if use_measured else value
     started = state[X_STARTED] > 0.0
+    if config[C_CONSTANTS + K_CABIN] != 0.0 and not started:
+        # the cabin (issue 12): its start, soaked at the first ambient unless set
+        cabin0 = config[C_CONSTANTS + K_CAB_INITIAL]
+        state[X_CABIN] = cabin0 if cabin0 == cabin0 else ambient_C
     if interval and started:
         # the row of the interval [t_{k-1}, t_k] just ended: the state and inputs of sample
         # k-1 with the interval's mean speed and acceleration (vehicle.step_motion), then
@@ -177,6 +196,8 @@ def _advance_state(state, config, dt, exact, speed):
     state[X_SOC] = soc
     state[X_DISTANCE_KM] = distance_step(state[X_DISTANCE_KM], speed, dt)
     state[X_TIME_S] += dt
+    if config[C_CONSTANTS + K_CABIN] != 0.0:
+        state[X_CABIN] = cabin_step(state[X_CABIN], state[X_CAB_TAU], state[X_CAB_ETA], dt, exact)
 
 
 def _row_into(state, config, ocv_table_V, speed, accel, value, ambient_C, grade, wind_mps,
@@ -187,12 +208,23 @@ def _row_into(state, config, ocv_table_V, speed, accel, value, ambient_C, grade,
     soc = state[X_SOC]
     alpha = math.atan(grade)
     u_curve = interp_offset(ocv_table_V, 0, ocv_table_V.shape[0], soc)
+    extra = power_W
+    heat = 0.0
+    if config[C_CONSTANTS + K_CABIN] != 0.0:
+        hvac_elec, to_pack, _heater, _cooler, cab_tau, cab_eta = cabin_terms(
+            config, 1, C_CONSTANTS, state[X_CABIN], ambient_C
+        )
+        extra = extra + hvac_elec
+        heat = to_pack
+        state[X_CAB_TAU] = cab_tau
+        state[X_CAB_ETA] = cab_eta
+        state[X_HVAC_ELEC] = hvac_elec
     (mode, btms_heat, btms_elec, force, current, feasible, cv_phase, voltage, tau, eta, u_oc,
      r_factor, _rho, limit) = row(
         config, 1, C_CONSTANTS, int(state[X_MODE]), temperature, soc, u_curve,
         config[C_CONSTANTS + K_I0], speed, accel, math.sin(alpha), math.cos(alpha), wind_mps,
-        power_W, ambient_C, math.nan, btms_enable, value, use_measured, True, True,
-        config[C_CONSTANTS + K_RESPONSIVE] != 0.0,
+        extra, ambient_C, math.nan, btms_enable, value, use_measured, True, True,
+        config[C_CONSTANTS + K_RESPONSIVE] != 0.0, heat,
     )  # fmt: skip
     flags = 0
     if limit == LIMIT_REGEN:
