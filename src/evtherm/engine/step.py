@@ -2,9 +2,11 @@
 
 Every run of the engine (:mod:`.loop` one run, :mod:`.lanes` many runs in lock-step,
 :mod:`.online` one sample at a time, and the identification's temperature kernel) computes a
-step with these functions and nothing else. :mod:`.compile` compiles them with
-``numba.njit(inline="always")`` into each kernel; without numba (or in a process that has not
-imported it) they run as plain Python, the same source and the same arithmetic.
+step with these functions and nothing else. :mod:`.compile` compiles them with ``numba.njit``
+(called from the one run, the online step and the identification; ``inline="always"`` into the
+lock-step lanes, whose loop vectorises only through inlined code); without numba (or in a
+process that has not imported it) they run as plain Python, the same source and the same
+arithmetic.
 
 They are written branch-free where a lock-step caller needs it: each alternative is computed
 and then selected (``a if cond else b`` on values LLVM turns into a select), and a division
@@ -204,7 +206,7 @@ from .layout import (
 HOURS_PER_SECOND = 1.0 / SECONDS_PER_HOUR
 KM_PER_M = 1.0 / 1000.0
 
-#: The functions :mod:`.compile` compiles with ``inline="always"`` into every kernel.
+#: The functions :mod:`.compile` compiles for the kernels (see the module's docstring).
 STEP_FUNCTIONS = (
     "min_of", "max_of", "phi_series", "phi", "temperature_step", "segment_index", "interp_segment",
     "interp_offset", "thermostat", "btms_terms", "traction_force", "traction_power",
