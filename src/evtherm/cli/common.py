@@ -116,11 +116,12 @@ def write_timeseries(data, path: Path, fmt: str = "csv") -> None:
     from ..fileio import write_columns_csv
 
     arrays = getattr(data, "arrays", None)
+    if arrays is not None and fmt != "parquet":
+        write_columns_csv(path, arrays)  # no DataFrame: pandas stays unimported
+        return
     frame = data.timeseries if arrays is not None else data
     if fmt == "parquet":
         frame.to_parquet(path, index=False)
-    elif arrays is not None:
-        write_columns_csv(path, arrays)
     else:
         frame.to_csv(path, index=False, float_format="%.10g")
 
