@@ -54,6 +54,10 @@ def main() -> int:
         "preset curve and R": paper_terms(base),
         "default preset, every term on": base,
     }
+    if smoke:
+        # one variant, summaries, lock-step only: the smoke run checks that the script runs;
+        # each further version of the lock-step kernel would compile for 10-20 s
+        variants = dict(list(variants.items())[:1])
     drives = pack_drives([udds])
     n_steps = runs * len(udds)
     x = np.random.default_rng(0).random(n_steps)
@@ -68,10 +72,10 @@ def main() -> int:
         packed.vehicle[:, core.V_MASS_KG] = rng.normal(1285.0, 40.0, runs)
         print(f"  [{label}]")
         for threads in (numba.config.NUMBA_NUM_THREADS, 1):
-            for outputs in ("summary", "full"):
+            for outputs in ("summary",) if smoke else ("summary", "full"):
                 if outputs == "full" and threads == 1:
                     continue
-                for layout in ("lanes", "runs"):
+                for layout in ("lanes",) if smoke else ("lanes", "runs"):
 
                     def run(o=outputs, th=threads, pk=packed, la=layout):
                         return _run(pk, drives, outputs=o, threads=th, layout=la)
