@@ -33,10 +33,17 @@ def _speed(n, seed):
     return t, np.clip(v, 0, None) * stops
 
 
-def _current(t, v, grade, values, road=False):
-    """i = (P_w + c1|P_w| + c2 P_w^2 + P_acc)/U, efficiencies 1 (the pure loss polynomial)."""
+def _current(t, v, grade, values, road=False, interval=False):
+    """i = (P_w + c1|P_w| + c2 P_w^2 + P_acc)/U, efficiencies 1 (the pure loss polynomial).
+
+    Rows: the paper's sample speed and backward difference (Eq. 15), or with ``interval`` the
+    mean speed and slope of the interval ``[t_j, t_j+1]`` (the last row: V_n, no slope)."""
     a = np.zeros_like(v)
-    a[1:] = np.diff(v) / np.diff(t)  # Eq. 15, backward difference
+    if interval:
+        a[:-1] = np.diff(v) / np.diff(t)
+        v = np.concatenate([0.5 * (v[:-1] + v[1:]), v[-1:]])
+    else:
+        a[1:] = np.diff(v) / np.diff(t)  # Eq. 15, backward difference
     m = values["vehicle.mass_kg"]
     alpha = np.arctan(grade)
     moving = v > 0
@@ -56,13 +63,13 @@ def _current(t, v, grade, values, road=False):
     return p / VOLT, a
 
 
-def _drives(values, road=False, noise_A=3.0, seed=0, n_drives=3, n=4000):
+def _drives(values, road=False, noise_A=3.0, seed=0, n_drives=3, n=4000, interval=False):
     rng = np.random.default_rng(seed)
     out = []
     for k in range(n_drives):
         t, v = _speed(n, k + 1)
         grade = 0.03 * np.sin(2 * np.pi * t / (900 + 100 * k))
-        i, a = _current(t, v, grade, values, road)
+        i, a = _current(t, v, grade, values, road, interval)
         out.append(DriveArrays(f"d{k}", t, v, a, grade, current_A=i + rng.normal(0, noise_A, n),
                                voltage_V=np.full(n, VOLT)))  # fmt: skip
     return out
@@ -71,7 +78,8 @@ def _drives(values, road=False, noise_A=3.0, seed=0, n_drives=3, n=4000):
 def _base(road=False):
     values = {"vehicle.rotating_mass_factor": K_ROT, "vehicle.gravity_m_s2": G,
               "vehicle.frontal_area_m2": AREA, "vehicle.air_density_kg_m3": RHO,
-              "vehicle.air_density_from_ambient": 0.0, "powertrain.efficiency_drive": 1.0,
+              "vehicle.air_density_from_ambient": 0.0, "vehicle.interval_speed": 0.0,
+              "powertrain.efficiency_drive": 1.0,
               "powertrain.efficiency_regen": 1.0, "powertrain.aux_current_A": 0.0,
               "powertrain.loss_noload_W": 0.0,
               # start values away from the truth
@@ -98,6 +106,21 @@ def test_package_power_model_matches_the_formula_written_here():
     drives = _drives(values, road=True, noise_A=0.0)
     got = model_power_current(drives, road)
     np.testing.assert_allclose(got, np.concatenate([d.current_A for d in drives]), atol=1e-9)
+
+
+def test_power_model_follows_the_interval_rows_of_the_set():
+    """With vehicle.interval_speed = 1 the stage's rows are the interval's, as the engine's."""
+    truth = _base().with_values({**TRUTH, "vehicle.interval_speed": 1.0})
+    drives = _drives(TRUTH, noise_A=0.0, interval=True)
+    got = model_power_current(drives, truth)
+    np.testing.assert_allclose(got, np.concatenate([d.current_A for d in drives]), atol=1e-9)
+    paper = model_power_current(drives, truth.with_values({"vehicle.interval_speed": 0.0}))
+    assert np.max(np.abs(paper - got)) > 1.0  # the conventions differ by amps here
+    result = fit_vehicle_losses(_drives(TRUTH, seed=12, interval=True), truth.with_values(
+        {"vehicle.mass_kg": 1300.0, "powertrain.loss_linear": 0.05}))  # fmt: skip
+    for key in ("vehicle.mass_kg", "powertrain.loss_linear"):
+        est, se = result.values[key], result.stderr[key]
+        assert abs(est - TRUTH[key]) < 4 * se, (key, est, se)
 
 
 @pytest.mark.parametrize("road", [False, True])
@@ -165,3 +188,48 @@ def test_fit_command_takes_a_bound_on_a_default_loss_parameter(tmp_path):
             "--bound", "powertrain.loss_linear=0:0.05"]  # fmt: skip
     assert main(args) == 0
     assert read_params(out).powertrain.loss_linear <= 0.05 + 1e-9
+
+
+def _voltage_drives(r_ref, ea, seed, n_drives=4, n=3000):
+    """Terminal voltage ``U_oc - R_ref exp(E_a/R_g (1/T - 1/T_ref)) i`` written out here, the
+    pack at a different temperature in each drive (5..35 C), a slow OCV drift, noise 0.2 V."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n_drives):
+        t = np.arange(n, dtype=float)
+        i = np.repeat(rng.uniform(-60, 180, n // 20), 20)[:n] + rng.normal(0, 2, n)
+        temp = np.full(n, 5.0 + 10.0 * k) + 2.0 * t / n
+        factor = np.exp(ea / 8.314 * (1.0 / (temp + 273.0) - 1.0 / (25.0 + 273.0)))
+        u = 380.0 - 0.002 * t - r_ref * factor * i + rng.normal(0, 0.2, n)
+        out.append(DriveArrays(f"v{k}", t, np.zeros(n), np.zeros(n), np.zeros(n), current_A=i,
+                               voltage_V=u, temperature_C=np.round(temp)))  # fmt: skip
+    return out
+
+
+def test_resistance_and_activation_energy_recovered_from_current_steps():
+    from evtherm.identify.stages import fit_resistance
+
+    base = _base().with_values({"battery.resistance_ohm": 0.05,
+                                "battery.activation_energy_J_mol": 10000.0,
+                                "battery.reference_temperature_C": 25.0})  # fmt: skip
+    result = fit_resistance(_voltage_drives(0.08, 30000.0, seed=2), base)
+    assert result.info["converged"] and result.metrics["steps"] > 100
+    for key, truth in (("battery.resistance_ohm", 0.08),
+                       ("battery.activation_energy_J_mol", 30000.0)):  # fmt: skip
+        est, se = result.values[key], result.stderr[key]
+        assert abs(est - truth) < 4 * se, (key, est, truth, se)
+        assert se < 0.05 * truth
+    assert result.interval95["battery.resistance_ohm"][0] > 0
+
+
+def test_resistance_stage_skipped_with_the_reason_without_steps():
+    """A drive whose current never steps by 30 A within 1 s cannot give the resistance: the
+    stage is skipped with the reason (here the only stage: no set, a DataError naming it)."""
+    from evtherm.errors import DataError
+
+    drives = _voltage_drives(0.08, 30000.0, seed=3, n_drives=1)
+    d = drives[0]
+    d.current_A = np.full(len(d), 50.0) + np.sin(d.time_s / 100.0)
+    base = _base().with_values({"battery.resistance_ohm": 0.05})
+    with pytest.raises(DataError, match="resistance: resistance stage: only 0 current steps"):
+        identify(drives, base, free=["battery.resistance_ohm"], check=False)
