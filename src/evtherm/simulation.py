@@ -371,13 +371,21 @@ _SAFE_MAGNITUDE = 1e100
 def _sound(out: np.ndarray, ambient: np.ndarray, sv, params: Params) -> bool:
     """True when the guard of :func:`evtherm.guards.finish_run` would find nothing: every
     output finite, the temperatures physical, and the magnitudes such that the derived columns
-    (power, heat terms: products of two or three of them) are finite too. Four reductions
+    (power, heat terms: products of two or three of them) are finite too. A few reductions
     (the largest and smallest output and ambient; a NaN propagates through them) instead of
     one per column; False sends the run through the guard itself, which finds the first bad
     row."""
     if out.shape[1] == 0:
         return True
-    values = (out.max(), out.min(), ambient.max(), ambient.min(), _parameter_scale(params))
+    if params.hvac.enabled:
+        parts = (out,)
+    else:
+        # the cabin row holds NaN when there is no cabin (no cabin_C column for the guard)
+        parts = (out[: L.O_CABIN], out[L.O_CABIN + 1 :])
+    values = [_parameter_scale(params), ambient.max(), ambient.min()]
+    for part in parts:
+        if part.size:
+            values += [part.max(), part.min()]
     return (
         all(abs(v) < _SAFE_MAGNITUDE for v in values)  # False for NaN
         and guards.ABSOLUTE_ZERO_C <= sv[L.S_TEMP_MIN]
