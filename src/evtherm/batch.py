@@ -486,7 +486,9 @@ def _per_param(name: str, value, n: int) -> np.ndarray:
 #: ``layout="auto"`` runs the batch in lock-step only when its drives have this many runs each
 #: on average: a block computes all :data:`LANES` lanes whatever its runs, so a block of a few
 #: runs costs more than running them one loop each (and a small batch then does not compile the
-#: lock-step kernel; measured: benchmarks/bench_batch.py, docs/performance.md).
+#: lock-step kernel). Full histories take the per-run kernel too: it writes each run's rows
+#: contiguously, the lanes scatter them (23 against 15-17 M vehicle-steps/s; measured:
+#: benchmarks/bench_batch.py, docs/performance.md).
 AUTO_LANES_MIN_RUNS = 16
 
 
@@ -596,7 +598,8 @@ def _run(
         raw,
     )
     if layout == "auto":
-        layout = "lanes" if n_runs >= AUTO_LANES_MIN_RUNS * (offsets.size - 1) else "runs"
+        many = n_runs >= AUTO_LANES_MIN_RUNS * (offsets.size - 1)
+        layout = "lanes" if many and not full else "runs"
     if layout == "lanes":
         block_runs, block_drive = lane_blocks(kernel_drive, offsets.size - 1)
         lean, resistive, table = block_variants(
