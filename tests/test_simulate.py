@@ -231,3 +231,20 @@ def test_a_stop_at_the_floor_is_no_soc_below_0_warning_but_running_past_empty_is
     past = simulate(cycle, params, soc0_pct=5.0, stop_at_floor=False)
     below = [w for w in past.warnings if w.startswith("soc_below_0")]
     assert len(below) == 1 and "rows in all" in below[0]
+
+
+def test_a_run_cut_by_the_guard_summarises_the_rows_it_kept():
+    """One step of 1e308 s makes the energy infinite at row 1: the guard cuts the run to row
+    0, and the summary is that of row 0 (nothing drawn yet), not of the run past its failure."""
+    from evtherm import load_params
+
+    result = simulate(
+        Cycle(time_s=np.array([0.0, 1e308]), speed_mps=np.zeros(2)),
+        load_params("nissan-leaf-2013"),
+        soc0_pct=97.0,
+    )
+    assert result.status == "numerical_failure"
+    assert len(result.timeseries) == 1
+    s = result.summary
+    assert s["duration_s"] == 0.0 and s["energy_kWh"] == 0.0 and s["charge_Ah"] == 0.0
+    assert s["soc_final_pct"] == 97.0

@@ -231,17 +231,29 @@ def simulate(
         heat, heat_stride = np.ascontiguousarray(cycle.heat_W, dtype=float), 1
     else:
         heat, heat_stride = _ZERO, 0
+    ocv, vehicle_vector = ocv_table(params), pack_vehicle(params)
+
+    def run_rows(m: int, out, summary_vector):
+        """The kernel on the first ``m`` samples (all of them: ``m = n``)."""
+
+        def first(x, stride):
+            return x[:m] if stride else x
+
+        return engine_compile.kernel("run", jit, steps=m)(
+            time_s[:m], speed_row[:m], accel[:m], first(sin_g, g_stride),
+            first(cos_g, g_stride), first(wind_arr, g_stride), g_stride,
+            first(extra, extra_stride), extra_stride, first(heat, heat_stride), heat_stride,
+            first(aux_current, aux_stride), aux_stride, ambient[:m], 1,
+            first(pressure, pressure_stride), pressure_stride, first(measured, use_measured),
+            use_measured, first(btms_enable, btms_stride), btms_stride,
+            ocv, scalars, vehicle_vector, float(t0_C), soc0, integrator_code, on_infeasible_code,
+            True if stop_at_floor is None else bool(stop_at_floor), out, True, summary_vector,
+            np.empty(L.N_CONSTANTS),
+        )  # fmt: skip
+
     out = np.empty((L.N_OUTPUTS, n))
     summary_vector = np.empty(L.N_SUMMARY)
-    rows, status, infeasible_row, floor_row = engine_compile.kernel("run", jit, steps=n)(
-        time_s, speed_row, accel, sin_g, cos_g, wind_arr, g_stride, extra, extra_stride, heat,
-        heat_stride, aux_current, aux_stride, ambient, 1, pressure, pressure_stride, measured,
-        use_measured, btms_enable, btms_stride,
-        ocv_table(params), scalars, pack_vehicle(params), float(t0_C), soc0,
-        integrator_code, on_infeasible_code,
-        True if stop_at_floor is None else bool(stop_at_floor), out, True, summary_vector,
-        np.empty(L.N_CONSTANTS),
-    )  # fmt: skip
+    rows, status, infeasible_row, floor_row = run_rows(n, out, summary_vector)
     if rows == 0:
         raise InfeasibleError(
             f"{cycle.name}: the power demand at the first sample (t = {time_s[0]:.6g} s) exceeds "
@@ -266,6 +278,13 @@ def simulate(
         # column (derived ones included) and cuts the run before it
         frame = build()
         status_name = guards.finish_run(frame, status_name, warnings, cycle.name)
+        kept = len(frame["time_s"])
+        if kept < rows:
+            # the summary of the rows kept, not of the run past its failure: the same kernel
+            # on the first `kept` samples gives those rows and their accumulators
+            summary_vector = np.empty(L.N_SUMMARY)
+            run_rows(kept, np.empty((L.N_OUTPUTS, kept)), summary_vector)
+            summary_vector = summary_vector.tolist()
     _physics_warnings(summary_vector, time_s, params, warnings)
     if params.hvac.enabled and cycle.aux_power_W is not None and np.any(cycle.aux_power_W):
         warnings.append(
