@@ -99,6 +99,16 @@ LOG_FLOOR = {MASS: 1.0, DRAG: 1e-4, ROLLING: 1e-5, AUX: 1e-3, EFF_DRIVE: 1e-3, E
 START_IF_ZERO = {DRAG: 0.3, ROLLING: 0.008, AUX: 1.0, UA: 10.0, R_THERM: 0.05}
 
 
+def held_at_bounds(free: Sequence[str], x, lo, hi) -> list[str]:
+    """The free quantities a fit left at one of their bounds (``x``, ``lo``, ``hi`` in fit
+    coordinates)."""
+    return [
+        k
+        for k, v, a, b in zip(free, x, lo, hi, strict=True)
+        if np.isclose(v, a, rtol=1e-6, atol=1e-9) or np.isclose(v, b, rtol=1e-6, atol=1e-9)
+    ]
+
+
 def fit_coordinates(
     keys: Sequence[str],
     start: Sequence[float],
@@ -645,9 +655,7 @@ def fit_vehicle_current(
     cov, info = covariance(J, resid, segments)
     stderr, interval, corr = summarise_uncertainty(free, res.x, cov, info["dof"], is_log)
     warns = identifiability_warnings(free, corr, info["rank"], "vehicle+current")
-    at_bound = [k for k, x, a, b in zip(free, res.x, xlo, xhi, strict=True)
-                if np.isclose(x, a, rtol=1e-6, atol=1e-9) or np.isclose(x, b, rtol=1e-6,
-                                                                     atol=1e-9)]  # fmt: skip
+    at_bound = held_at_bounds(free, res.x, xlo, xhi)
     warns += [f"vehicle+current: {k} is held at a bound" for k in at_bound]
     if not res.success:
         warns.append(f"vehicle+current: did not converge ({res.message})")
@@ -1263,9 +1271,7 @@ def fit_vehicle_losses(
     cov, info = covariance(J, resid, segments)
     stderr, interval, corr = summarise_uncertainty(free, res.x, cov, info["dof"], is_log)
     warns = identifiability_warnings(free, corr, info["rank"], "vehicle+losses")
-    at_bound = [k for k, x, a, b in zip(free, res.x, xlo, xhi, strict=True)
-                if np.isclose(x, a, rtol=1e-6, atol=1e-9) or np.isclose(x, b, rtol=1e-6,
-                                                                     atol=1e-9)]  # fmt: skip
+    at_bound = held_at_bounds(free, res.x, xlo, xhi)
     warns += [f"vehicle+losses: {k} is held at a bound" for k in at_bound]
     if not res.success:
         warns.append(f"vehicle+losses: did not converge ({res.message})")
@@ -1415,9 +1421,7 @@ def fit_resistance(
     cov, info = covariance(J, res.fun, steps["segments"])
     stderr, interval, corr = summarise_uncertainty(free, res.x, cov, info["dof"], is_log)
     warns = identifiability_warnings(free, corr, info["rank"], "resistance")
-    at_bound = [k for k, x, a, b in zip(free, res.x, xlo, xhi, strict=True)
-                if np.isclose(x, a, rtol=1e-6, atol=1e-9) or np.isclose(x, b, rtol=1e-6,
-                                                                     atol=1e-9)]  # fmt: skip
+    at_bound = held_at_bounds(free, res.x, xlo, xhi)
     warns += [f"resistance: {k} is held at a bound" for k in at_bound]
     values = from_fit_coordinates(res.x, is_log)
     model_v = d_v + res.fun
