@@ -42,7 +42,6 @@ from .layout import (
     X_PREV_BTMS,
     X_PREV_GRADE,
     X_PREV_POWER,
-    X_PREV_SPEED,
     X_PREV_WIND,
     X_R_FACTOR,
     X_SOC,
@@ -135,7 +134,7 @@ def online_step(state, config, ocv_table_V, value, ambient_C, dt_s, grade, wind_
         # k-1 with the interval's mean speed and acceleration (vehicle.step_motion), then
         # the step over it
         dt = dt_s
-        previous = state[X_PREV_SPEED]
+        previous = state[X_SPEED]  # the previous sample's speed
         flags = _row_into(
             state, config, ocv_table_V, 0.5 * (previous + speed), (speed - previous) / dt,
             value, state[X_PREV_AMBIENT], state[X_PREV_GRADE], state[X_PREV_WIND],
@@ -172,7 +171,6 @@ def online_step(state, config, ocv_table_V, value, ambient_C, dt_s, grade, wind_
             power_W, btms_enable, use_measured,
         )  # fmt: skip
     state[X_SPEED] = speed
-    state[X_PREV_SPEED] = speed
     state[X_PREV_AMBIENT] = ambient_C
     state[X_PREV_GRADE] = grade
     state[X_PREV_WIND] = wind_mps
