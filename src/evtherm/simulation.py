@@ -233,23 +233,28 @@ def simulate(
         heat, heat_stride = _ZERO, 0
     ocv, vehicle_vector = ocv_table(params), pack_vehicle(params)
 
+    # the kernel's inputs up to the outputs
+    inputs = (
+        time_s, speed_row, accel, sin_g, cos_g, wind_arr, g_stride, extra, extra_stride, heat,
+        heat_stride, aux_current, aux_stride, ambient, 1, pressure, pressure_stride, measured,
+        use_measured, btms_enable, btms_stride, ocv, scalars, vehicle_vector, float(t0_C), soc0,
+        integrator_code, on_infeasible_code, True if stop_at_floor is None else bool(stop_at_floor),
+    )  # fmt: skip
+
     def run_rows(m: int, out, summary_vector):
         """The kernel on the first ``m`` samples (all of them: ``m = n``)."""
-
-        def first(x, stride):
-            return x[:m] if stride else x
-
+        args = inputs
+        if m != n:  # only after a guard cut: the inputs with a row per sample, cut to m
+            per_sample = (
+                True, True, True, g_stride, g_stride, g_stride, False, extra_stride, False,
+                heat_stride, False, aux_stride, False, True, False, pressure_stride, False,
+                use_measured, False, btms_stride, False, False, False, False, False, False,
+                False, False, False,
+            )  # fmt: skip
+            args = tuple(x[:m] if cut else x for x, cut in zip(inputs, per_sample, strict=True))
         return engine_compile.kernel("run", jit, steps=m)(
-            time_s[:m], speed_row[:m], accel[:m], first(sin_g, g_stride),
-            first(cos_g, g_stride), first(wind_arr, g_stride), g_stride,
-            first(extra, extra_stride), extra_stride, first(heat, heat_stride), heat_stride,
-            first(aux_current, aux_stride), aux_stride, ambient[:m], 1,
-            first(pressure, pressure_stride), pressure_stride, first(measured, use_measured),
-            use_measured, first(btms_enable, btms_stride), btms_stride,
-            ocv, scalars, vehicle_vector, float(t0_C), soc0, integrator_code, on_infeasible_code,
-            True if stop_at_floor is None else bool(stop_at_floor), out, True, summary_vector,
-            np.empty(L.N_CONSTANTS),
-        )  # fmt: skip
+            *args, out, True, summary_vector, np.empty(L.N_CONSTANTS)
+        )
 
     out = np.empty((L.N_OUTPUTS, n))
     summary_vector = np.empty(L.N_SUMMARY)
