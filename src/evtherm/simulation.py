@@ -515,6 +515,16 @@ def _physics_warnings(sv, time_s, params: Params, warnings: list[str]) -> None:
         )
 
 
+def soc_at_range_end(summary: dict) -> float:
+    """The SOC at the end of the range of a :func:`simulate` summary: the floor for a run
+    stopped at it (its last step crosses the floor by a fraction of a step, and the range and
+    time to empty are interpolated to the floor), else the last row's SOC."""
+    soc, floor = summary["soc_final_pct"], summary.get("soc_floor_pct")
+    if summary.get("status") == "soc-floor" and floor is not None and soc < floor:
+        return float(floor)
+    return soc
+
+
 def summarise(sv, time_s, params: Params, cycle: Cycle, status: str, warnings: list[str]) -> dict:
     """The summary dict of the contract, plus range and time to empty.
 

@@ -411,7 +411,7 @@ def climate_study(scenario: dict, params: Params, jit: bool = True) -> StudyResu
     import pandas as pd
 
     from .cycles import load_cycle
-    from .simulation import simulate
+    from .simulation import simulate, soc_at_range_end
 
     drive = scenario["drive"]
     limits = scenario["limits"]
@@ -459,7 +459,7 @@ def climate_study(scenario: dict, params: Params, jit: bool = True) -> StudyResu
                     "hvac_energy_kWh": s["hvac_energy_kWh"],
                     "btms_energy_kWh": s["btms_energy_kWh"],
                     "distance_km": s["distance_km"],
-                    "soc_final_pct": _soc_at_end(s),
+                    "soc_final_pct": soc_at_range_end(s),
                     "temperature_min_C": s["temperature_min_C"],
                     "temperature_max_C": s["temperature_max_C"],
                     "temperature_final_C": s["temperature_final_C"],
@@ -933,16 +933,6 @@ def charge_figure(out, path: str | Path, title: str | None = None) -> Path:
     atomic_write(Path(path), lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)
     return Path(path)
-
-
-def _soc_at_end(summary: dict) -> float:
-    """The SOC at the end of the range: the floor for a run stopped at it (its last step
-    crosses the floor by a fraction of a step, and the range is interpolated to the floor),
-    else the last row's SOC."""
-    soc, floor = summary["soc_final_pct"], summary.get("soc_floor_pct")
-    if summary.get("status") == "soc-floor" and floor is not None and soc < floor:
-        return float(floor)
-    return soc
 
 
 def markdown_table(frame, digits: int = 2) -> str:

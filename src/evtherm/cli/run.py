@@ -150,11 +150,12 @@ def format_summary(s: dict) -> str:
         value = s.get(key)
         return "n/a" if value is None else f"{format_number(value, fmt)}{unit}"
 
+    from ..simulation import soc_at_range_end
+
     soc_end = num("soc_final_pct", ".2f", " %")
-    floor = s.get("soc_floor_pct")
-    if s.get("status") == "soc-floor" and floor is not None and s["soc_final_pct"] < floor:
+    if s.get("soc_final_pct") is not None and soc_at_range_end(s) != s["soc_final_pct"]:
         # the last step crosses the floor; the range and time to empty are interpolated to it
-        soc_end = f"{format_number(floor, '.2f')} % (the floor, reached)"
+        soc_end = f"{format_number(soc_at_range_end(s), '.2f')} % (the floor, reached)"
 
     lines = [
         f"drive        {s.get('cycle', '')} with preset {s.get('preset', '')} ({s.get('status')})",
