@@ -251,3 +251,145 @@ def test_lanes_histories_equal_simulate_past_the_floor_with_expm1_and_measured_c
     for k in (0, 32, 64):
         want = simulate(measured, plist[k], drive_from="current").timeseries["temperature_C"]
         np.testing.assert_allclose(result.timeseries(k)["temperature_C"], want, rtol=1e-12)
+
+
+# -- the cabin and the pack's heat paths in the lanes (issue 12) ------------------------------
+CABIN = {
+    "hvac.enabled": 1.0,
+    "hvac.setpoint_C": 21.0,
+    "hvac.cabin_heat_capacity_J_K": 110000.0,
+    "hvac.cabin_conductance_W_K": 90.0,
+    "hvac.solar_gain_W": 120.0,
+    "hvac.internal_gain_W": 100.0,
+    "hvac.control_time_constant_s": 240.0,
+    "hvac.heater_max_W": 5500.0,
+    "hvac.ac_max_W": 4000.0,
+    "hvac.ac_cop_at_25C": 2.6,
+    "hvac.ac_cop_per_K": -0.04,
+    "hvac.heater_to_pack_fraction": 0.15,
+}
+
+
+def cabin_sets():
+    """Cabins on and off, in the cold and the heat, with the BTMS thermostat driving the pack's
+    paths (heating from the heater loop, the chiller), every issue-11 response, the road-load
+    form, a preconditioned cabin, and a small cabin whose ``|eta dt|`` needs ``expm1``."""
+    leaf = base_params()
+    cold = {"thermal.ambient_C": -12.0, "thermal.conductance_W_K": 60.0}
+    hot = {"thermal.ambient_C": 36.0, "thermal.conductance_W_K": 60.0}
+    chiller = {"btms.cooling_setpoint_C": 30.0, "btms.cooling_power_W": 1500.0}
+    heating = {"btms.heating_setpoint_C": 5.0, "btms.heating_power_W": 3000.0}
+    small = {"hvac.cabin_heat_capacity_J_K": 2500.0, "hvac.cabin_conductance_W_K": 200.0,
+             "hvac.control_time_constant_s": 30.0}  # fmt: skip
+    road = {"vehicle.road_load_A_N": 130.0, "vehicle.road_load_B_N_per_mps": 1.5,
+            "vehicle.road_load_C_N_per_mps2": 0.4}  # fmt: skip
+    heat_pump = {"hvac.heater_cop_at_0C": 2.2, "hvac.heater_cop_per_K": 0.05}
+    sets = [
+        {},  # cabin off, in the same blocks
+        {**CABIN, **cold},
+        {**CABIN, **cold, **heating, **heat_pump},
+        {**CABIN, **hot, **chiller, "hvac.cabin_initial_C": 22.0},
+        {**RESPONSES, **CABIN, **hot, **chiller},
+        {**RESPONSES, **cold, **heating},  # cabin off, every response
+        {**RESPONSES, **CABIN, **cold, **heating, **road},
+        {**CABIN, **cold, **small},
+    ]
+    return [leaf.with_values(values) for values in sets]
+
+
+def cabin_drives():
+    t = np.arange(0.0, 1200.0)
+    warming = Cycle(
+        t,
+        np.clip(14.0 + 10.0 * np.sin(t / 70.0), 0.0, None),
+        name="warming",
+        ambient_C=-4.0 + 0.02 * t,  # a channel: the cabin soaks at its first value
+    )
+    fast = segments([(0, 130, 25), (130, 130, 600)], name="fast")
+    return [hilly(), warming, fast, constant_speed(100.0, 20000.0)]
+
+
+def test_cabin_sets_fill_their_paths():
+    """The sets above do what they are for (in simulate): heater, A/C, chiller, expm1."""
+    sets, drives = cabin_sets(), cabin_drives()
+    cold = simulate(drives[0], sets[2]).timeseries
+    assert (cold["hvac_heat_W"] > 0).all() and (cold["heat_to_pack_W"] > 0).all()
+    assert (cold["heat_btms_W"] > 0).any()  # the pack's heating thermostat switches on
+    hot = simulate(drives[2], sets[4], t0_C=33.0).timeseries
+    assert (hot["hvac_heat_W"] < 0).any() and (hot["heat_btms_W"] < 0).any()  # A/C, chiller
+    eta_dt = 200.0 / 2500.0 * 1.0
+    assert eta_dt > core.PHI_SERIES_LIMIT
+
+
+@pytest.mark.parametrize(("integrator", "on_infeasible"), [("exact", "stop"), ("euler", "clip")])
+def test_lanes_with_cabins_equal_simulate(integrator, on_infeasible):
+    sets, drives = cabin_sets(), cabin_drives()
+    plist = [sets[r % len(sets)] for r in range(72)]  # more runs than LANES, mixed blocks
+    soc0 = [9.0 if r % 3 == 0 else 90.0 for r in range(72)]  # some reach the floor
+    t0 = [33.0 if r % 2 else 5.0 for r in range(72)]
+    options = dict(integrator=integrator, on_infeasible=on_infeasible)
+    result = simulate_batch(drives, plist, soc0_pct=soc0, t0_C=t0, **options)  # in lanes
+    summary = result.summary
+    status = set(summary["status"])
+    assert "soc-floor" in status and "voltage-cutoff" in status
+    cabin_on = np.array([bool(plist[k].get("hvac.enabled")) for k in result.run_param])
+    assert (summary["hvac_energy_kWh"].to_numpy()[~cabin_on] == 0.0).all()
+    assert (summary["hvac_energy_kWh"].to_numpy()[cabin_on & (summary["rows"] > 1)] > 0).all()
+    assert np.isnan(summary["cabin_final_C"].to_numpy(dtype=float)[~cabin_on]).all()
+    seen = set()
+    for r, (k, d) in enumerate(zip(result.run_param, result.run_drive, strict=True)):
+        key = (k % len(sets), soc0[k], t0[k], d)
+        if key in seen:
+            continue
+        seen.add(key)
+        run = simulate(drives[d], plist[k], soc0_pct=soc0[k], t0_C=t0[k], **options)
+        want, got = run.summary, summary.iloc[r]
+        assert got["rows"] == len(run.timeseries), key
+        for name in ("status", "soc_final_pct", "temperature_final_C", "energy_kWh", "charge_Ah",
+                     "hvac_energy_kWh", "btms_energy_kWh", "cabin_final_C", "trace_miss_s",
+                     "current_max_A"):  # fmt: skip
+            if want[name] is None:
+                assert np.isnan(float(got[name])), (key, name)
+            elif isinstance(want[name], str):
+                assert got[name] == want[name], (key, name)
+            else:
+                assert float(got[name]) == pytest.approx(want[name], rel=1e-12, abs=1e-12), (
+                    key, name)  # fmt: skip
+    assert len(seen) == 16 * len(drives)  # (set, soc0 9 or 90 %); t0 follows the set
+
+
+def test_lanes_cabin_histories_equal_simulate():
+    sets, drives = cabin_sets(), cabin_drives()[:3]
+    plist = [sets[r % len(sets)] for r in range(66)]
+    result = _run(pack_params(plist), pack_drives(drives), outputs="full", layout="lanes",
+                  t0_C=20.0)  # fmt: skip
+    for r, (k, d) in enumerate(zip(result.run_param, result.run_drive, strict=True)):
+        if k not in (0, 2, 3, 4, 7):
+            continue
+        ts = simulate(drives[d], plist[k], t0_C=20.0).timeseries
+        got = result.timeseries(r)
+        for column in ("current_A", "temperature_C", "soc_pct", "energy_Wh", "cabin_C",
+                       "hvac_power_W", "hvac_heat_W", "heat_to_pack_W", "heat_btms_W"):  # fmt: skip
+            if column not in ts:  # no cabin_C column with the cabin off
+                assert not plist[k].get("hvac.enabled") and column == "cabin_C"
+                assert np.isnan(got[column]).all()
+                continue
+            np.testing.assert_allclose(got[column], ts[column], rtol=1e-12, atol=1e-9,
+                                       err_msg=f"{column} run {r}")  # fmt: skip
+
+
+@pytest.mark.deep
+@pytest.mark.parametrize("integrator", ["exact", "euler"])
+def test_lanes_with_cabins_equal_runs_to_the_bit(integrator):
+    sets = cabin_sets()
+    packed = pack_params(sets).take(np.arange(150) % len(sets))
+    drives = pack_drives(cabin_drives())
+    soc0 = np.where(np.arange(len(packed)) % 3 == 0, 9.0, 90.0)
+    options = dict(integrator=integrator, soc0_pct=soc0)
+    assert_identical(_run(packed, drives, layout="lanes", **options),
+                     _run(packed, drives, layout="runs", **options))  # fmt: skip
+    short = pack_params(sets).take(np.arange(core.LANES + 6) % len(sets))
+    drives = pack_drives(cabin_drives()[:3])
+    options = dict(integrator=integrator, soc0_pct=soc0[: len(short)], outputs="full")
+    assert_identical(_run(short, drives, layout="lanes", **options),
+                     _run(short, drives, layout="runs", **options))  # fmt: skip

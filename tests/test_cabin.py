@@ -224,7 +224,7 @@ def test_engine_cabin_terms_equal_the_numpy_twin():
 
 
 # --------------------------------------------------------------------------------------------
-# every path: compiled loop, batch (the lanes hand cabin runs to the loop), online stepper
+# every path: compiled loop, batch (cabins in the lock-step lanes), online stepper
 # --------------------------------------------------------------------------------------------
 def test_compiled_batch_and_online_agree_with_simulate():
     from evtherm import OnlineStepper

@@ -78,6 +78,13 @@ HISTORY_NAMES = {
     "air_density_kg_m3": core.O_AIR_DENSITY,
     "limit": core.O_LIMIT,
 }
+#: The cabin's outputs (issue 12) in a batch's histories: ``cabin_C`` is NaN with the cabin off.
+CABIN_HISTORY_NAMES = {
+    "cabin_C": core.O_CABIN,
+    "hvac_power_W": core.O_HVAC_ELEC,
+    "hvac_heat_W": core.O_HVAC_HEAT,
+    "heat_to_pack_W": core.O_HEAT_TO_PACK,
+}
 #: Temperatures outside this band make :func:`evtherm.simulation` warn [C].
 PHYSICAL_TEMPERATURE_C = (-60.0, 100.0)
 
@@ -404,6 +411,7 @@ def _summary_frame(
         "current_rms_A": rms,
         "btms_energy_kWh": s[:, core.S_BTMS_ENERGY_J] / 3.6e6,
         "hvac_energy_kWh": s[:, core.S_HVAC_ENERGY_J] / 3.6e6,
+        "cabin_final_C": s[:, core.S_CABIN_LAST],  # NaN with the cabin off
         "trace_miss_s": s[:, core.S_TRACE_MISS_S],
         "regen_limited_s": s[:, core.S_REGEN_LIMITED_S],
         "soc_max_pct": s[:, core.S_SOC_MAX],
@@ -602,15 +610,15 @@ def _run(
         layout = "lanes" if many and not full else "runs"
     if layout == "lanes":
         block_runs, block_drive = lane_blocks(kernel_drive, offsets.size - 1)
-        lean, resistive, table = block_variants(
+        lean, resistive, table, cabin = block_variants(
             block_runs, run_param, run_ambient, packed.scalars, packed.vehicle,
             packed.ocv_bounds, full,
         )  # fmt: skip
         # one call per version of the step the blocks need: numba compiles only those
-        codes = lean * 4 + resistive * 2 + table
+        codes = cabin * 8 + lean * 4 + resistive * 2 + table
         for code in np.unique(codes):
             chosen = codes == code
-            version = (bool(code & 4), bool(code & 2), bool(code & 1), full)
+            version = (bool(code & 4), bool(code & 2), bool(code & 1), full, bool(code & 8))
             kernel = engine_compile.lanes_kernel(version, jit)
             kernel(block_runs[chosen], block_drive[chosen], *arrays)
     elif layout == "runs":
@@ -637,7 +645,8 @@ def _run(
     if full:
         for r in np.flatnonzero(rows < max_steps):
             out[r, :, rows[r] :] = np.nan
-        histories = {name: out[:, k, :] for name, k in HISTORY_NAMES.items()}
+        names = {**HISTORY_NAMES, **CABIN_HISTORY_NAMES}
+        histories = {name: out[:, k, :] for name, k in names.items()}
     return BatchResult(
         frame, histories, rows, drives, run_param, run_drive, raw, packed.interval_speed[run_param]
     )

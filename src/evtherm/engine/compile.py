@@ -72,9 +72,9 @@ ON_LISTS: dict[str, tuple[str, ...]] = {"run": ("out", "summary", "c")}
 AUTO_PLAIN_MAX_STEPS = 20_000
 
 
-def lanes_kernel(version: tuple[bool, bool, bool, bool], jit: bool = True):
-    """The lock-step batch kernel in one version ``(lean, resistive, table, history)`` of the
-    step (:func:`evtherm.engine.lanes.block_variants`), called with the arguments of
+def lanes_kernel(version: tuple[bool, ...], jit: bool = True):
+    """The lock-step batch kernel in one version ``(lean, resistive, table, history, cabin)``
+    of the step (:func:`evtherm.engine.lanes.block_variants`), called with the arguments of
     :func:`evtherm.engine.lanes.lanes_version`. Compiled: one kernel per version, each compiled
     (or loaded from the cache) on first use; plain: :func:`~evtherm.engine.lanes.lanes_kernel`
     with the flags."""
@@ -82,10 +82,10 @@ def lanes_kernel(version: tuple[bool, bool, bool, bool], jit: bool = True):
     if not jit or _numba() is None:
         from . import lanes
 
-        lean, resistive, table, history = version
+        lean, resistive, table, history, cabin = version
 
         def plain(*args):
-            return lanes.lanes_kernel(*args[:-2], history, args[-1], lean, resistive, table)
+            return lanes.lanes_kernel(*args[:-2], history, args[-1], lean, resistive, table, cabin)
 
         return plain
     hit = _ready.get(("lanes", version))
@@ -95,7 +95,8 @@ def lanes_kernel(version: tuple[bool, bool, bool, bool], jit: bool = True):
     if compiled is None:
         module = import_module("evtherm.engine.lanes")
         namespace = dict(_namespace(module))
-        for flag, value in zip(("LEAN", "RESISTIVE", "TABLE", "HISTORY"), version, strict=True):
+        flags = ("LEAN", "RESISTIVE", "TABLE", "HISTORY", "CABIN")
+        for flag, value in zip(flags, version, strict=True):
             namespace["VERSION_" + flag] = value
         code = "".join("1" if v else "0" for v in version)
         compiled = _jit(module.lanes_version, namespace, True, suffix=code)

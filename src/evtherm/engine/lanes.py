@@ -19,6 +19,7 @@ from ..constants import PHI_SERIES_LIMIT
 from .layout import (
     INTEGRATOR_EXACT,
     K_AIR_DENSITY,
+    K_CAB_INITIAL,
     K_CABIN,
     K_CUTOFF_V,
     K_I0,
@@ -53,6 +54,7 @@ from .layout import (
     ON_INFEASIBLE_STOP,
     P_COOL_ON,
     P_HEAT_ON,
+    P_HVAC_ENABLED,
     P_R_BATTERY,
     S_BELOW_DIST,
     S_BELOW_DIST_PREV,
@@ -100,6 +102,8 @@ from .loop import batch_run
 from .step import (
     advance,
     below_cutoff,
+    cabin_step,
+    cabin_terms,
     distance_step,
     interp_segment,
     phi,
@@ -141,14 +145,16 @@ LANES = 64
     L_BTMS_HEAT, L_BTMS_ELEC, L_FORCE, L_WROTE, L_OCV_FIRST, L_OCV_LAST, L_OCV_K, L_OCV_K1,
     L_OCV_POS_K, L_OCV_POS_MAX, L_OCV_POS, L_OCV_MISS,
     L_TRACE_MISS, L_REGEN_LIMITED, L_CUTOFF_ROW, L_SOC_MAX, L_R_FACTOR, L_RHO, L_LIMIT,
-) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 54) * LANES, LANES)  # fmt: skip
-N_LANE_ROWS = N_CONSTANTS + 54
+    L_CABIN, L_ROW_CABIN, L_CAB_TAU, L_CAB_ETA, L_HVAC_ENERGY, L_HVAC_ELEC, L_HEAT_TO_PACK,
+    L_HVAC_HEAT,
+) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 62) * LANES, LANES)  # fmt: skip
+N_LANE_ROWS = N_CONSTANTS + 62
 
 
 def lanes_step(
     w, j, last, dt, speed, accel, sin_g, cos_g, wind, demand, ambient_channel, pressure,
     measured, btms, use_measured, exact, stop_infeasible, stop_at_floor, channel, lean,
-    resistive, history, table,
+    resistive, history, table, cabin,
 ):  # fmt: skip
     """Row ``j`` of every lane of a block and the step to ``j + 1``: the loop that vectorises.
 
@@ -166,11 +172,18 @@ def lanes_step(
     interpolates the open-circuit voltage in the lane's current table segment (a lane whose
     SOC leaves its segment is counted in the third result, and :func:`lanes_block` loads the
     new segment before the next row). Each leaves out only work whose result is known.
+    With ``cabin`` (issue 12) some lane of the block has its cabin on: the lane's cabin state
+    and climate control (:func:`.step.cabin_terms`, whose power and pack heat enter
+    :func:`.step.row` as in :func:`.loop.run`); a lane with its cabin off selects the row of
+    :func:`.loop.run` without them. A cabin step beyond the series of ``phi`` is counted with
+    the pack's in the second result (redone by :func:`lanes_block` with
+    :func:`.step.cabin_step`).
     """
     literally(lean)
     literally(resistive)
     literally(history)
     literally(table)
+    literally(cabin)
     fj = float(j)
     not_first = j > 0
     continues = last ^ True
@@ -229,13 +242,30 @@ def lanes_step(
         else:
             mode = w[L_MODE + k]
             ambient = ambient_channel if w[L_USE_CHANNEL + k] != 0.0 else own_ambient
+        if cabin:
+            # the climate control of loop.run, selected per lane (off: the row without it)
+            cabin_on = w[K_CABIN * LANES + k] != 0.0
+            cabin_C = w[L_CABIN + k]
+            hvac_elec_on, to_pack, heater, cooler, cab_tau, cab_eta = cabin_terms(
+                w, LANES, k, cabin_C, ambient
+            )
+            hvac_heat_on = heater - cooler
+            extra_on = demand + hvac_elec_on
+            heat_on = 0.0 + to_pack
+            hvac_elec = hvac_elec_on if cabin_on else 0.0
+            hvac_heat = hvac_heat_on if cabin_on else 0.0
+            extra = extra_on if cabin_on else demand
+            heat = heat_on if cabin_on else 0.0
+        else:
+            extra = demand
+            heat = 0.0
 
         # the row: the one step of every run
         (mode, btms_heat, btms_elec, force, current, feasible, cv_phase, voltage, tau, eta, u_oc,
          r_factor, rho, limit) = row(
             w, LANES, k, mode, temperature, soc, u_curve, w[K_I0 * LANES + k], speed, accel,
-            sin_g, cos_g, wind, demand, ambient, pressure, btms, measured, use_measured,
-            not lean, resistive, not lean, 0.0,
+            sin_g, cos_g, wind, extra, ambient, pressure, btms, measured, use_measured,
+            not lean, resistive, not lean, heat,
         )  # fmt: skip
 
         infeasible = active & (feasible ^ True)
@@ -298,6 +328,25 @@ def lanes_step(
         new_trace_miss = trace_miss_s + miss_dt
         regen_dt = dt if limit == LIMIT_REGEN else 0.0
         new_regen_limited = regen_limited_s + regen_dt
+        if cabin:
+            # the cabin's step (step.cabin_step: the series of phi here, expm1 redone after)
+            x_cab = -cab_eta * dt
+            series_cab = (abs(x_cab) < PHI_SERIES_LIMIT) | (exact ^ True)
+            n_big += 0 if series_cab | (go_on ^ True) | (cabin_on ^ True) else 1
+            new_cabin = temperature_step(
+                cabin_C, cab_tau, cab_eta, dt, phi_series(x_cab) if exact else 1.0
+            )
+            hvac_energy_J = w[L_HVAC_ENERGY + k]
+            new_hvac_energy = hvac_energy_J + hvac_elec * dt
+            w[L_CABIN + k] = new_cabin if go_on else cabin_C
+            w[L_ROW_CABIN + k] = cabin_C
+            w[L_CAB_TAU + k] = cab_tau
+            w[L_CAB_ETA + k] = cab_eta
+            w[L_HVAC_ENERGY + k] = new_hvac_energy if go_on else hvac_energy_J
+            if history:
+                w[L_HVAC_ELEC + k] = hvac_elec
+                w[L_HEAT_TO_PACK + k] = heat
+                w[L_HVAC_HEAT + k] = hvac_heat
         if table:
             new_pos = new_soc / 100.0 * pos_max
             interior = (new_pos > 0.0) & (new_pos < pos_max)
@@ -374,12 +423,13 @@ def lanes_block(
     run_param,
     run_drive, run_ambient, run_t0, run_soc0, scalars_all, vehicle_all, ocv_bounds, ocv_all,
     use_measured, integrator, on_infeasible, stop_at_floor, out, write_rows, summary, lean,
-    resistive, table,
+    resistive, table, cabin,
 ):  # fmt: skip
     """Up to ``LANES`` runs of drive ``drive`` in lock-step: time outside, runs inside.
 
-    ``lean``, ``resistive``, ``table`` (compile-time constants, see :func:`lanes_step`) are the
-    version of the step that fits every lane of the block (:func:`block_variants`).
+    ``lean``, ``resistive``, ``table``, ``cabin`` (compile-time constants, see
+    :func:`lanes_step`) are the version of the step that fits every lane of the block
+    (:func:`block_variants`).
 
     A run that stops stays in its lane, masked (``L_ACTIVE``). Two rare cases leave the
     branch-free path: ``|eta*dt| >= PHI_SERIES_LIMIT`` (the exact step's ``expm1``: those
@@ -422,10 +472,19 @@ def lanes_block(
         w[L_ENERGY + k] = 0.0
         w[L_MODE + k] = MODE_OFF
         w[L_SOC_PREV + k] = math.nan
-        # a run with the cabin on (issue 12) is run by loop.run (the fallback): the lanes carry
-        # no cabin state, so a block without one does no cabin work
-        cabin = w[K_CABIN * LANES + k] != 0.0
-        w[L_ACTIVE + k] = 1.0 if lane_runs[k] >= 0 and n > 0 and not cabin else 0.0
+        # the cabin (issue 12), soaked at the first ambient unless set (as loop.run)
+        cabin0 = w[K_CAB_INITIAL * LANES + k]
+        if not cabin0 == cabin0:
+            cabin0 = amb_value if amb_value == amb_value else (ambient_all[a] if n > 0 else 0.0)
+        w[L_CABIN + k] = cabin0 if w[K_CABIN * LANES + k] != 0.0 else math.nan
+        w[L_ROW_CABIN + k] = w[L_CABIN + k]
+        w[L_CAB_TAU + k] = 0.0
+        w[L_CAB_ETA + k] = 0.0
+        w[L_HVAC_ENERGY + k] = 0.0
+        w[L_HVAC_ELEC + k] = 0.0
+        w[L_HEAT_TO_PACK + k] = 0.0
+        w[L_HVAC_HEAT + k] = 0.0
+        w[L_ACTIVE + k] = 1.0 if lane_runs[k] >= 0 and n > 0 else 0.0
         w[L_STATUS + k] = STATUS_COMPLETE
         w[L_ROWS + k] = 0.0
         w[L_INFEASIBLE_ROW + k] = -1.0
@@ -443,7 +502,7 @@ def lanes_block(
         w[L_VOLTAGE_MIN + k] = math.inf
         w[L_CURRENT_SQ_SUM + k] = 0.0
         w[L_BTMS_ENERGY + k] = 0.0
-        w[L_FALLBACK + k] = 1.0 if lane_runs[k] >= 0 and (n == 0 or cabin) else 0.0
+        w[L_FALLBACK + k] = 1.0 if lane_runs[k] >= 0 and n == 0 else 0.0
         w[L_WROTE + k] = 0.0
         w[L_TRACE_MISS + k] = 0.0
         w[L_REGEN_LIMITED + k] = 0.0
@@ -474,7 +533,7 @@ def lanes_block(
             wind_all[g], power_all[g], ambient_all[g], pressure_all[g], measured_all[g],
             btms_all[g],
             use_measured, exact, stop_infeasible, stop_at_floor, channel, lean, resistive,
-            write_rows, table,
+            write_rows, table, cabin,
         )  # fmt: skip
         if n_big > 0:
             # |eta*dt| beyond the series: the exact step with expm1 (step.phi)
@@ -485,6 +544,11 @@ def lanes_block(
                     w[L_TEMPERATURE + k] = temperature_step(
                         w[L_ROW_TEMPERATURE + k], w[L_TAU + k], eta, dt, phi(x)
                     )
+                if cabin and w[L_ACTIVE + k] != 0.0 and w[K_CABIN * LANES + k] != 0.0:
+                    if not abs(-w[L_CAB_ETA + k] * dt) < PHI_SERIES_LIMIT:
+                        w[L_CABIN + k] = cabin_step(
+                            w[L_ROW_CABIN + k], w[L_CAB_TAU + k], w[L_CAB_ETA + k], dt, True
+                        )
         if write_rows:
             for k in range(LANES):
                 if w[L_WROTE + k] != 0.0:
@@ -505,10 +569,16 @@ def lanes_block(
                     rows_out[O_R_FACTOR, j] = w[L_R_FACTOR + k]
                     rows_out[O_AIR_DENSITY, j] = w[L_RHO + k]
                     rows_out[O_LIMIT, j] = w[L_LIMIT + k]
-                    rows_out[O_CABIN, j] = math.nan
-                    rows_out[O_HVAC_ELEC, j] = 0.0
-                    rows_out[O_HEAT_TO_PACK, j] = 0.0
-                    rows_out[O_HVAC_HEAT, j] = 0.0
+                    if cabin:
+                        rows_out[O_CABIN, j] = w[L_ROW_CABIN + k]
+                        rows_out[O_HVAC_ELEC, j] = w[L_HVAC_ELEC + k]
+                        rows_out[O_HEAT_TO_PACK, j] = w[L_HEAT_TO_PACK + k]
+                        rows_out[O_HVAC_HEAT, j] = w[L_HVAC_HEAT + k]
+                    else:
+                        rows_out[O_CABIN, j] = math.nan
+                        rows_out[O_HVAC_ELEC, j] = 0.0
+                        rows_out[O_HEAT_TO_PACK, j] = 0.0
+                        rows_out[O_HVAC_HEAT, j] = 0.0
         if n_active == 0:
             break
         distance_km = distance_step(distance_km, speed_all_d[j], dt)
@@ -564,8 +634,8 @@ def lanes_block(
         srow[S_REGEN_LIMITED_S] = w[L_REGEN_LIMITED + k]
         srow[S_CUTOFF_ROW] = w[L_CUTOFF_ROW + k]
         srow[S_SOC_MAX] = w[L_SOC_MAX + k]
-        srow[S_HVAC_ENERGY_J] = 0.0
-        srow[S_CABIN_LAST] = math.nan
+        srow[S_HVAC_ENERGY_J] = w[L_HVAC_ENERGY + k]
+        srow[S_CABIN_LAST] = w[L_CABIN + k] if w[K_CABIN * LANES + k] != 0.0 else math.nan
 
 
 def lanes_kernel(
@@ -574,7 +644,7 @@ def lanes_kernel(
     run_param,
     run_drive, run_ambient, run_t0, run_soc0, scalars_all, vehicle_all, ocv_bounds, ocv_all,
     use_measured, integrator, on_infeasible, stop_at_floor, out, write_rows, summary, lean,
-    resistive, table,
+    resistive, table, cabin,
 ):  # fmt: skip
     """The batch in blocks of ``LANES`` runs of one drive, blocks in parallel (``prange``).
 
@@ -593,6 +663,7 @@ def lanes_kernel(
             measured_all, btms_all, run_param, run_drive, run_ambient, run_t0, run_soc0,
             scalars_all, vehicle_all, ocv_bounds, ocv_all, use_measured, integrator,
             on_infeasible, stop_at_floor, out, write_rows, summary, lean, resistive, table,
+            cabin,
         )  # fmt: skip
 
 
@@ -603,6 +674,7 @@ VERSION_LEAN = False
 VERSION_RESISTIVE = True
 VERSION_TABLE = True
 VERSION_HISTORY = False
+VERSION_CABIN = False
 
 
 def lanes_version(
@@ -621,13 +693,13 @@ def lanes_version(
             measured_all, btms_all, run_param, run_drive, run_ambient, run_t0, run_soc0,
             scalars_all, vehicle_all, ocv_bounds, ocv_all, use_measured, integrator,
             on_infeasible, stop_at_floor, out, VERSION_HISTORY, summary, VERSION_LEAN,
-            VERSION_RESISTIVE, VERSION_TABLE,
+            VERSION_RESISTIVE, VERSION_TABLE, VERSION_CABIN,
         )  # fmt: skip
 
 
 def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all, ocv_bounds,
                    history):  # fmt: skip
-    """The version ``(lean, resistive, table)`` of :func:`lanes_step` for each block (NumPy).
+    """The version ``(lean, resistive, table, cabin)`` of :func:`lanes_step` per block (NumPy).
 
     ``lean``: no lane can switch its BTMS on, every lane has the physical force form, takes
     its ambient from the same place and has every response to temperature and load off
@@ -635,6 +707,9 @@ def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all,
     lane has ``R > 0``; ``table``: some lane has a voltage table. Histories take the general
     version (storing them costs more than the step), and a table implies ``resistive`` (which
     handles R = 0 lanes exactly), so a batch needs at most 7 versions, usually one.
+    ``cabin``: some lane has its cabin on (issue 12); such a block takes the general version
+    (not lean, resistive, table) with the cabin, so the cabin adds one version (two with
+    histories).
     """
     runs = np.where(block_runs >= 0, block_runs, block_runs[:, :1])
     p = run_param[runs]
@@ -648,6 +723,8 @@ def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all,
     lean = np.all(no_btms & physical & same_channel & paper, axis=1)
     resistive = np.any(s[P_R_BATTERY] != 0.0, axis=1)
     table = np.any(ocv_bounds[p, 1] - ocv_bounds[p, 0] > 1, axis=1)
+    cabin = np.any(s[P_HVAC_ENABLED] != 0.0, axis=1)
     if history:
-        return np.zeros_like(lean), np.ones_like(lean), np.ones_like(lean)
-    return lean, resistive | table, table
+        return np.zeros_like(lean), np.ones_like(lean), np.ones_like(lean), cabin
+    general = cabin ^ True
+    return lean & general, resistive | table | cabin, table | cabin, cabin

@@ -655,7 +655,7 @@ def below_cutoff(voltage, current, cutoff_V):
 def hvac_cop(ambient_C, cop_ref, cop_per_K, reference_C):
     """``cop_ref + cop_per_K (T - T_ref)`` at the ambient clamped to -40..60 C (positive there by
     the parameter check). Twin: :func:`evtherm.cabin.cop`."""
-    t = min(max(ambient_C, COP_AMBIENT_LOW_C), COP_AMBIENT_HIGH_C)
+    t = min_of(max_of(ambient_C, COP_AMBIENT_LOW_C), COP_AMBIENT_HIGH_C)
     return cop_ref + cop_per_K * (t - reference_C)
 
 
@@ -677,10 +677,11 @@ def cabin_terms(c, stride, lane, cabin_C, ambient_C):
         - gains
         + c[K_CAB_C_OVER_TAU * stride + lane] * (c[K_CAB_SETPOINT * stride + lane] - cabin_C)
     )
-    heater = min(
-        max(want, 0.0) * c[K_INV_CAB_SHARE * stride + lane], c[K_HEATER_MAX * stride + lane]
+    # min_of/max_of: Python's min/max as selects (the lock-step lanes vectorise them)
+    heater = min_of(
+        max_of(want, 0.0) * c[K_INV_CAB_SHARE * stride + lane], c[K_HEATER_MAX * stride + lane]
     )
-    cooler = min(max(-want, 0.0), c[K_AC_MAX * stride + lane])
+    cooler = min_of(max_of(-want, 0.0), c[K_AC_MAX * stride + lane])
     cop_h = hvac_cop(ambient_C, c[K_HEATER_COP * stride + lane],
                      c[K_HEATER_COP_SLOPE * stride + lane], 0.0)  # fmt: skip
     cop_c = hvac_cop(ambient_C, c[K_AC_COP * stride + lane], c[K_AC_COP_SLOPE * stride + lane],
