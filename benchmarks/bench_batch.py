@@ -7,7 +7,11 @@ Each configuration runs with the lock-step kernel (``layout="lanes"``, the defau
 runs in SIMD lanes) and, for comparison, the per-run kernel (``layout="runs"``, one
 ``engine.loop.run`` per run). Prints medians and the ratios.
 
-Run: ``.bench-venv/bin/python benchmarks/bench_batch.py [--smoke] [--runs N]``.
+``--summaries`` runs only the targets' configuration (summaries, all threads, lock-step) for
+each variant, including the default preset with the cabin and the pack's heat paths on (issue
+12, target >= 80 M/s) and with every issue-11 term on (target >= 100 M/s).
+
+Run: ``.bench-venv/bin/python benchmarks/bench_batch.py [--smoke] [--summaries] [--runs N]``.
 """
 
 from __future__ import annotations
@@ -41,6 +45,9 @@ def main() -> int:
     if "--runs" in sys.argv:
         runs = int(sys.argv[sys.argv.index("--runs") + 1])
     repeats = 1 if smoke else 9
+    only_targets = "--summaries" in sys.argv
+    if "--repeats" in sys.argv:
+        repeats = int(sys.argv[sys.argv.index("--repeats") + 1])
     print(machine_line())
     udds = read_cycle_file(CYCLES_DIR / "udds.csv")
     base = load_params("nissan-leaf-2013")
@@ -53,6 +60,16 @@ def main() -> int:
         ),
         "preset curve and R": paper_terms(base),
         "default preset, every term on": base,
+        # the cabin and the pack's heat paths (issue 12): climate control, heater share into
+        # the pack, a chiller thermostat (target >= 80 M/s, summaries, 2 threads)
+        "default preset, cabin and paths on": base.with_values(
+            {
+                "hvac.enabled": 1.0,
+                "hvac.heater_to_pack_fraction": 0.1,
+                "btms.cooling_setpoint_C": 29.0,
+                "btms.cooling_power_W": 450.0,
+            }
+        ),
     }
     if smoke:
         # one variant, summaries, lock-step only: the smoke run checks that the script runs;
@@ -71,11 +88,13 @@ def main() -> int:
         packed.scalars[:, core.P_UA] = rng.uniform(5.0, 40.0, runs)
         packed.vehicle[:, core.V_MASS_KG] = rng.normal(1285.0, 40.0, runs)
         print(f"  [{label}]")
-        for threads in (numba.config.NUMBA_NUM_THREADS, 1):
-            for outputs in ("summary",) if smoke else ("summary", "full"):
+        quick = smoke or only_targets
+        for threads in (numba.config.NUMBA_NUM_THREADS,) if quick else (
+            numba.config.NUMBA_NUM_THREADS, 1):  # fmt: skip
+            for outputs in ("summary",) if quick else ("summary", "full"):
                 if outputs == "full" and threads == 1:
                     continue
-                for layout in ("lanes",) if smoke else ("lanes", "runs"):
+                for layout in ("lanes",) if quick else ("lanes", "runs"):
 
                     def run(o=outputs, th=threads, pk=packed, la=layout):
                         return _run(pk, drives, outputs=o, threads=th, layout=la)

@@ -1,10 +1,13 @@
 """Batch throughput with the cabin and the pack's heat paths on (issue 12), against off.
 
-N parameter sets of the Leaf preset on UDDS, summaries only, 2 threads: the climate control off
-(the lock-step lanes) and on (``hvac.enabled = 1``, the i3's chiller thermostat and the heater's
-pack share; each run then goes through ``engine.loop.run``, the lanes' fallback). Prints
-medians, vehicle-steps per second and the ratio on/off measured in the same run. The issue's
-target is >= 80 M vehicle-steps/s with the cabin on.
+N parameter sets of the Leaf preset (every issue-11 term on) on UDDS at -5 C, summaries only, 2
+threads: the climate control off and on (``hvac.enabled = 1``, a chiller thermostat and the
+heater's pack share), both in the lock-step lanes (``layout="lanes"``, the cabin version of the
+step), and, as the baseline of the same run, the cabin on through the per-run kernel
+(``layout="runs"``: one ``engine.loop.run`` per run, the path cabin runs took before they ran in
+lanes). Prints medians, vehicle-steps per second, the ratios, and the first call's CPU time of
+each (the lock-step versions compile on first use). The issue's target is >= 80 M
+vehicle-steps/s with the cabin on.
 
 Run: ``PYTHONPATH=src python benchmarks/bench_cabin.py [--smoke] [--runs N]``.
 """
@@ -12,6 +15,7 @@ Run: ``PYTHONPATH=src python benchmarks/bench_cabin.py [--smoke] [--runs N]``.
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -50,20 +54,27 @@ def main() -> int:
     print(f"{runs} runs x UDDS ({len(udds)} steps) = {n_steps:,} vehicle-steps, 2 threads")
     rng = np.random.default_rng(1)
     rates = {}
-    for label, params in variants.items():
+    cases = [(label, params, "lanes") for label, params in variants.items()]
+    cases.append(("climate control on", variants["climate control on"], "runs"))
+    for label, params, layout in cases:
         packed = pack_params([params]).take(np.zeros(runs, dtype=np.int64))
         packed.vehicle[:, core.V_MASS_KG] = rng.normal(1644.0, 40.0, runs)
 
-        def run(pk=packed):
-            return _run(pk, drives, outputs="summary", threads=2, ambient_C=-5.0)
+        def run(pk=packed, la=layout):
+            return _run(pk, drives, outputs="summary", threads=2, ambient_C=-5.0, layout=la)
 
+        cpu = time.process_time()
         run()  # compile outside the timer
+        cpu = time.process_time() - cpu
         seconds = median_time(run, repeats)
-        rates[label] = n_steps / seconds
-        print(f"  {label:20s}: {fmt_time(seconds)}, {rates[label] / 1e6:.1f} M vehicle-steps/s")
-    ratio = rates["climate control on"] / rates["climate control off"]
-    print(f"  on/off = {ratio:.2f}; target >= 80 M/s with it on: "
-          f"{'met' if rates['climate control on'] >= 80e6 else 'missed'}")  # fmt: skip
+        rates[label, layout] = n_steps / seconds
+        rate = rates[label, layout]
+        print(f"  {label:20s} ({layout}): {fmt_time(seconds)}, {rate / 1e6:.1f} M "
+              f"vehicle-steps/s (first call {cpu:.1f} s CPU)")  # fmt: skip
+    on = rates["climate control on", "lanes"]
+    print(f"  on/off (lanes) = {on / rates['climate control off', 'lanes']:.2f}; "
+          f"on, lanes/per-run kernel = {on / rates['climate control on', 'runs']:.2f}")  # fmt: skip
+    print(f"  target >= 80 M/s with it on: {'met' if on >= 80e6 else 'missed'}")
     return 0
 
 

@@ -102,7 +102,8 @@ from .loop import batch_run
 from .step import (
     advance,
     below_cutoff,
-    cabin_step,
+    cabin_eta,
+    cabin_phi,
     cabin_terms,
     distance_step,
     interp_segment,
@@ -145,10 +146,9 @@ LANES = 64
     L_BTMS_HEAT, L_BTMS_ELEC, L_FORCE, L_WROTE, L_OCV_FIRST, L_OCV_LAST, L_OCV_K, L_OCV_K1,
     L_OCV_POS_K, L_OCV_POS_MAX, L_OCV_POS, L_OCV_MISS,
     L_TRACE_MISS, L_REGEN_LIMITED, L_CUTOFF_ROW, L_SOC_MAX, L_R_FACTOR, L_RHO, L_LIMIT,
-    L_CABIN, L_ROW_CABIN, L_CAB_TAU, L_CAB_ETA, L_HVAC_ENERGY, L_HVAC_ELEC, L_HEAT_TO_PACK,
-    L_HVAC_HEAT,
-) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 62) * LANES, LANES)  # fmt: skip
-N_LANE_ROWS = N_CONSTANTS + 62
+    L_CABIN, L_ROW_CABIN, L_CAB_PHI, L_HVAC_ENERGY, L_HVAC_ELEC, L_HEAT_TO_PACK, L_HVAC_HEAT,
+) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 61) * LANES, LANES)  # fmt: skip
+N_LANE_ROWS = N_CONSTANTS + 61
 
 
 def lanes_step(
@@ -175,9 +175,9 @@ def lanes_step(
     With ``cabin`` (issue 12) some lane of the block has its cabin on: the lane's cabin state
     and climate control (:func:`.step.cabin_terms`, whose power and pack heat enter
     :func:`.step.row` as in :func:`.loop.run`); a lane with its cabin off selects the row of
-    :func:`.loop.run` without them. A cabin step beyond the series of ``phi`` is counted with
-    the pack's in the second result (redone by :func:`lanes_block` with
-    :func:`.step.cabin_step`).
+    :func:`.loop.run` without them. The cabin's ``phi`` (a run constant for a step ``dt``,
+    :func:`.step.cabin_phi`) is the lane's ``L_CAB_PHI``, set by :func:`lanes_block` when
+    ``dt`` changes.
     """
     literally(lean)
     literally(resistive)
@@ -329,21 +329,14 @@ def lanes_step(
         regen_dt = dt if limit == LIMIT_REGEN else 0.0
         new_regen_limited = regen_limited_s + regen_dt
         if cabin:
-            # the cabin's step (step.cabin_step: the series of phi here, expm1 redone after)
-            x_cab = -cab_eta * dt
-            series_cab = (abs(x_cab) < PHI_SERIES_LIMIT) | (exact ^ True)
-            n_big += 0 if series_cab | (go_on ^ True) | (cabin_on ^ True) else 1
-            new_cabin = temperature_step(
-                cabin_C, cab_tau, cab_eta, dt, phi_series(x_cab) if exact else 1.0
-            )
+            # the cabin's step: step.cabin_step with its phi kept by lanes_block
+            new_cabin = temperature_step(cabin_C, cab_tau, cab_eta, dt, w[L_CAB_PHI + k])
             hvac_energy_J = w[L_HVAC_ENERGY + k]
             new_hvac_energy = hvac_energy_J + hvac_elec * dt
             w[L_CABIN + k] = new_cabin if go_on else cabin_C
-            w[L_ROW_CABIN + k] = cabin_C
-            w[L_CAB_TAU + k] = cab_tau
-            w[L_CAB_ETA + k] = cab_eta
             w[L_HVAC_ENERGY + k] = new_hvac_energy if go_on else hvac_energy_J
             if history:
+                w[L_ROW_CABIN + k] = cabin_C
                 w[L_HVAC_ELEC + k] = hvac_elec
                 w[L_HEAT_TO_PACK + k] = heat
                 w[L_HVAC_HEAT + k] = hvac_heat
@@ -478,8 +471,7 @@ def lanes_block(
             cabin0 = amb_value if amb_value == amb_value else (ambient_all[a] if n > 0 else 0.0)
         w[L_CABIN + k] = cabin0 if w[K_CABIN * LANES + k] != 0.0 else math.nan
         w[L_ROW_CABIN + k] = w[L_CABIN + k]
-        w[L_CAB_TAU + k] = 0.0
-        w[L_CAB_ETA + k] = 0.0
+        w[L_CAB_PHI + k] = 1.0
         w[L_HVAC_ENERGY + k] = 0.0
         w[L_HVAC_ELEC + k] = 0.0
         w[L_HEAT_TO_PACK + k] = 0.0
@@ -519,6 +511,7 @@ def lanes_block(
     distance = np.empty(n)
     distance_km = 0.0
     n_segment = 0
+    cabin_dt = math.nan  # the step of the lanes' cabin phi (L_CAB_PHI)
     for j in range(n):
         distance[j] = distance_km
         if n_segment > 0:
@@ -528,6 +521,10 @@ def lanes_block(
         g = a + j
         last = j == n - 1
         dt = 0.0 if last else t[j + 1] - t[j]
+        if cabin and dt != cabin_dt:
+            for k in range(LANES):
+                w[L_CAB_PHI + k] = cabin_phi(cabin_eta(w, LANES, k), dt, exact)
+            cabin_dt = dt
         n_active, n_big, n_segment = lanes_step(
             w, j, last, dt, speed_all[g], accel_all[g], sin_grade_all[g], cos_grade_all[g],
             wind_all[g], power_all[g], ambient_all[g], pressure_all[g], measured_all[g],
@@ -544,11 +541,6 @@ def lanes_block(
                     w[L_TEMPERATURE + k] = temperature_step(
                         w[L_ROW_TEMPERATURE + k], w[L_TAU + k], eta, dt, phi(x)
                     )
-                if cabin and w[L_ACTIVE + k] != 0.0 and w[K_CABIN * LANES + k] != 0.0:
-                    if not abs(-w[L_CAB_ETA + k] * dt) < PHI_SERIES_LIMIT:
-                        w[L_CABIN + k] = cabin_step(
-                            w[L_ROW_CABIN + k], w[L_CAB_TAU + k], w[L_CAB_ETA + k], dt, True
-                        )
         if write_rows:
             for k in range(LANES):
                 if w[L_WROTE + k] != 0.0:

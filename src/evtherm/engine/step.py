@@ -217,7 +217,7 @@ STEP_FUNCTIONS = (
     "air_density", "drive_power", "derating", "charge_limit", "discharge_limit",
     "current_at_power", "limit_current", "below_cutoff", "responsive_terms",
     # the cabin and its climate control (issue 12)
-    "hvac_cop", "cabin_terms", "cabin_step",
+    "hvac_cop", "cabin_terms", "cabin_eta", "cabin_phi", "cabin_step",
 )  # fmt: skip
 #: Ambient range over which the COP lines are evaluated [C] (params.HVAC_COP_AMBIENT_RANGE_C).
 COP_AMBIENT_LOW_C = -40.0
@@ -686,20 +686,33 @@ def cabin_terms(c, stride, lane, cabin_C, ambient_C):
                      c[K_HEATER_COP_SLOPE * stride + lane], 0.0)  # fmt: skip
     cop_c = hvac_cop(ambient_C, c[K_AC_COP * stride + lane], c[K_AC_COP_SLOPE * stride + lane],
                      25.0)  # fmt: skip
-    elec = heater / cop_h + cooler / cop_c
+    # the controller heats or cools, never both (the other is 0): one division serves both
+    # (Q_h/COP_h + 0/COP_c is Q_h/COP_h, and the other way round, to the bit but a zero's sign)
+    cooling = cooler > 0.0
+    elec = (cooler if cooling else heater) / (cop_c if cooling else cop_h)
     to_pack = c[K_TO_PACK * stride + lane] * heater
     into_cabin = c[K_CAB_SHARE * stride + lane] * heater - cooler
-    inv_c = c[K_INV_C_CAB * stride + lane]
-    tau = (ua * ambient_C + gains + into_cabin) * inv_c
-    eta = ua * inv_c
-    return elec, to_pack, heater, cooler, tau, eta
+    tau = (ua * ambient_C + gains + into_cabin) * c[K_INV_C_CAB * stride + lane]
+    return elec, to_pack, heater, cooler, tau, cabin_eta(c, stride, lane)
+
+
+def cabin_eta(c, stride, lane):
+    """``eta_cab = UA_cab/C_cab`` [1/s] of ``dT_cab/dt = tau_cab - eta_cab T_cab``: a run
+    constant (so is :func:`cabin_phi` for a step ``dt``, which the lock-step lanes keep)."""
+    return c[K_CAB_UA * stride + lane] * c[K_INV_C_CAB * stride + lane]
+
+
+def cabin_phi(eta, dt, exact):
+    """The ``phi`` of the cabin's step: :func:`phi` of ``-eta dt`` (the exact step), or 1
+    (explicit Euler, ``exact`` False)."""
+    return phi(-eta * dt) if exact else 1.0
 
 
 def cabin_step(cabin_C, tau, eta, dt, exact):
     """The cabin temperature after ``dt`` of ``dT/dt = tau - eta T`` with its coefficients held:
     the exact step (:func:`temperature_step` with :func:`phi`, as the pack's Eq. 16), or
     explicit Euler when the run's integrator is (``exact`` False)."""
-    return temperature_step(cabin_C, tau, eta, dt, phi(-eta * dt) if exact else 1.0)
+    return temperature_step(cabin_C, tau, eta, dt, cabin_phi(eta, dt, exact))
 
 
 # --------------------------------------------------------------------------------------------
