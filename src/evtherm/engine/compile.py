@@ -260,8 +260,44 @@ def _numba():
             import numba
         except ImportError:  # pragma: no cover - numba is a declared dependency
             numba = None
+        else:
+            prefer_wide_vectors(numba)
         _state["numba"] = numba
     return _state["numba"]
+
+
+#: ``EVTHERM_VECTOR_WIDTH=256`` keeps LLVM's own vector width on an AVX-512 host.
+VECTOR_WIDTH_ENV = "EVTHERM_VECTOR_WIDTH"
+
+
+def prefer_wide_vectors(numba) -> bool:
+    """On an AVX-512 host, let LLVM use 512-bit vectors (the ``-prefer-256-bit`` feature).
+
+    LLVM's tuning for these processors prefers 256-bit vectors (the clock drop of the first
+    AVX-512 parts); the lock-step lanes, whose loop over runs is vectorised, run about 1.2x
+    faster with 512-bit ones on the project's machine (docs/performance.md). Vector width does
+    not change the arithmetic (no reassociation, no contraction): the results are the same to
+    the bit. Left alone: a ``NUMBA_CPU_FEATURES`` of the user, ``EVTHERM_VECTOR_WIDTH=256``,
+    a host without AVX-512, and a process whose numba has compiled already (the features are
+    read when numba's code generator starts). Returns True when it set the features.
+    """
+    import os
+
+    if os.environ.get(VECTOR_WIDTH_ENV, "") == "256" or numba.config.CPU_FEATURES is not None:
+        return False
+    try:
+        from llvmlite import binding as llvm
+        from numba.core.registry import cpu_target
+
+        if "_toplevel_target_context" in vars(cpu_target):
+            return False  # numba's code generator runs already (a cached property, set)
+        features = llvm.get_host_cpu_features().flatten()
+    except Exception:  # an unknown numba/llvmlite: leave the defaults
+        return False
+    if "+avx512f" not in features.split(","):
+        return False
+    numba.config.CPU_FEATURES = features + ",-prefer-256-bit"
+    return True
 
 
 def source_hash() -> str:
