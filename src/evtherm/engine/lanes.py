@@ -705,17 +705,17 @@ def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all,
     """
     runs = np.where(block_runs >= 0, block_runs, block_runs[:, :1])
     p = run_param[runs]
-    s = np.moveaxis(scalars_all[p], -1, 0)
-    v = np.moveaxis(vehicle_all[p], -1, 0)
-    no_btms = (s[P_HEAT_ON] == -math.inf) & (s[P_COOL_ON] == math.inf)
-    physical = v[V_ROAD_LOAD] == 0.0
+    # each predicate per parameter set (columns of the packed rows), then per lane
+    s, v = scalars_all.T, vehicle_all.T
+    no_btms = ((s[P_HEAT_ON] == -math.inf) & (s[P_COOL_ON] == math.inf))[p]
+    physical = (v[V_ROAD_LOAD] == 0.0)[p]
     channel = np.isnan(run_ambient[runs])
     same_channel = channel == channel[:, :1]
-    paper = ~np.asarray(responsive_terms(s, v), dtype=bool)
+    paper = ~np.asarray(responsive_terms(s, v), dtype=bool)[p]
     lean = np.all(no_btms & physical & same_channel & paper, axis=1)
-    resistive = np.any(s[P_R_BATTERY] != 0.0, axis=1)
-    table = np.any(ocv_bounds[p, 1] - ocv_bounds[p, 0] > 1, axis=1)
-    cabin = np.any(s[P_HVAC_ENABLED] != 0.0, axis=1)
+    resistive = np.any((s[P_R_BATTERY] != 0.0)[p], axis=1)
+    table = np.any((ocv_bounds[:, 1] - ocv_bounds[:, 0] > 1)[p], axis=1)
+    cabin = np.any((s[P_HVAC_ENABLED] != 0.0)[p], axis=1)
     if history:
         return np.zeros_like(lean), np.ones_like(lean), np.ones_like(lean), cabin
     general = cabin ^ True
