@@ -7,6 +7,9 @@ NumPy, only :mod:`math`. Each function is written from its definition in
 piecewise-linear share, restated here as interpolation between two points):
 
 - Arrhenius: ``R(T)/R(T_ref) = exp(E_a/8.314*(1/T - 1/T_ref))``, kelvin = C + 273;
+- resistance against SOC: the relative resistance of a table of points, the straight line
+  between the two points around the SOC, the end value beyond the first and the last point
+  (1 without a table); ``R(T, SOC) = R_ref * arrhenius * soc_factor``;
 - open-circuit voltage: ``U_oc(T) = U_oc(T_ref) + dU/dT*(T - T_ref)`` with ``dU/dT = -C_entrop``;
 - pressure ``101325*(1 - 2.25577e-5*h)^5.25588`` Pa, density ``p/(287.05*(T_amb + 273))``;
 - battery-side power ``P_w/eps + c0 + c1*|P_w| + c2*P_w^2`` (eps by the sign of the force,
@@ -31,6 +34,19 @@ def arrhenius(temperature_C, activation_J_mol, reference_C):
     return math.exp(
         activation_J_mol / R_GAS * (1.0 / (temperature_C + KELVIN) - 1.0 / (reference_C + KELVIN))
     )
+
+
+def soc_factor(soc_pct, points_soc_pct, points_factor):
+    """Relative resistance at ``soc_pct`` from the table's points (see the module docstring)."""
+    if not points_soc_pct:
+        return 1.0
+    if soc_pct <= points_soc_pct[0]:
+        return points_factor[0]
+    for k in range(1, len(points_soc_pct)):
+        if soc_pct <= points_soc_pct[k]:
+            return _between(soc_pct, points_soc_pct[k - 1], points_factor[k - 1],
+                            points_soc_pct[k], points_factor[k])  # fmt: skip
+    return points_factor[-1]
 
 
 def ocv_at(ocv_reference_V, temperature_C, entropic_V_K, reference_C):

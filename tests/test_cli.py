@@ -100,3 +100,49 @@ def test_bad_input_exits_2_with_one_line_and_no_traceback(tmp_path, args, fragme
 def test_lists():
     assert "nissan-leaf-2013 (default)" in run("presets").stdout
     assert "paper-sequence" in run("cycles").stdout
+
+
+@pytest.mark.parametrize(
+    ("table", "fragment"),
+    [
+        (
+            "soc_pct = [10, 50, 50]\nfactor = [1.2, 1.0, 1.1]",
+            "battery.resistance_soc_factor.soc_pct[2]",
+        ),
+        ("soc_pct = [10, 60, 40]\nfactor = [1.2, 1.0, 1.1]", "strictly increasing"),
+        (
+            "soc_pct = [10, 50, 90]\nfactor = [1.2, 0.0, 1.1]",
+            "battery.resistance_soc_factor.factor[1]",
+        ),
+        (
+            "soc_pct = [10, 50, 90]\nfactor = [1.2, -1.0, 1.1]",
+            "battery.resistance_soc_factor.factor[1]",
+        ),
+        (
+            "soc_pct = [10, 50, 90]\nfactor = [1.2, nan, 1.1]",
+            "battery.resistance_soc_factor.factor[1]",
+        ),
+        (
+            "soc_pct = [10, 50, 90]\nfactor = [1.2, inf, 1.1]",
+            "battery.resistance_soc_factor.factor[1]",
+        ),
+        ("soc_pct = [10, 50, 90]\nfactor = [1.2, 1.0]", "expected the same number"),
+        (
+            "soc_pct = [10, 50, 120]\nfactor = [1.2, 1.0, 1.1]",
+            "battery.resistance_soc_factor.soc_pct[2]",
+        ),
+        ("soc_pct = [10, 50]\nfactors = [1.2, 1.0]", "battery.resistance_soc_factor.factors"),
+        ("soc_pct = [50]\nfactor = [1.2]", "expected 2 to 12"),
+    ],
+)
+@pytest.mark.parametrize("command", ["check", "simulate"])
+def test_bad_resistance_soc_table_exits_2_naming_the_key(tmp_path, table, fragment, command):
+    path = tmp_path / "p.toml"
+    path.write_text(f"[battery.resistance_soc_factor]\n{table}\n", encoding="utf-8")
+    args = [command, "--params", str(path)]
+    proc = run(*args, "--out", str(tmp_path / "x")) if command == "simulate" else run(*args)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert fragment in proc.stderr, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()

@@ -391,6 +391,50 @@ def test_identification_kernel_scales_the_ohmic_heat_by_the_arrhenius_factor():
     np.testing.assert_allclose(got, ref, atol=1e-8)
 
 
+def test_identification_kernel_scales_the_ohmic_heat_by_the_soc_factor():
+    """With a resistance-SOC table the kernel's ohmic heat is R*f_T(T)*f_SOC(SOC)*i^2, the SOC
+    counted from the drive's first reading with the current: against a plain-Python loop
+    written from the definition (linear between the points), and against simulate."""
+    import reference_responses as ref
+    from evtherm.cycles import Cycle
+    from evtherm.simulation import simulate
+
+    n = 2400
+    t = np.arange(n, dtype=float)
+    current = 110.0 * np.abs(np.sin(t / 50.0)) + 10.0
+    ambient = np.full(n, 5.0)
+    table = {"soc_pct": [10.0, 40.0, 70.0, 95.0], "factor": [1.8, 1.2, 0.9, 1.3]}
+    params = BASE.with_values({**TRUE_THERMAL, "thermal.heat_capacity_J_K": 30000.0,
+                               "battery.activation_energy_J_mol": 20000.0,
+                               "battery.resistance_soc_factor": table})  # fmt: skip
+    soc0 = 90.0
+    d = DriveArrays("a", t, np.zeros(n), np.zeros(n), np.zeros(n), current_A=current,
+                    ambient_C=ambient, temperature_C=np.full(n, 5.0),
+                    soc_pct=np.full(n, soc0))  # fmt: skip
+    got = simulate_temperature([d], params, initial_C=[5.0])[0]
+    ua, ce, q0, r, c = 12.0, 0.03, 30.0, 0.09, 30000.0
+    cap = params.battery.capacity_Ah
+    expected, soc = [5.0], soc0
+    for j in range(1, n):
+        i, temp = current[j - 1], expected[-1]
+        factor = ref.arrhenius(temp, 20000.0, 25.0) * ref.soc_factor(
+            soc, table["soc_pct"], table["factor"]
+        )
+        tau = (r * factor * i * i + ce * 273.0 * i + ua * ambient[j - 1] - q0) / c
+        eta = (ua - ce * i) / c
+        expected.append(reference_model.exact_step(temp, tau, eta, 1.0))
+        soc -= 100.0 * i * 1.0 / (3600.0 * cap)
+    assert soc < 40.0  # the drive crosses the 70 and 40 % points
+    np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-9)
+    off = simulate_temperature([d], params.with_values(
+        {"battery.resistance_soc_factor": None}), initial_C=[5.0])[0]  # fmt: skip
+    assert abs(got[-1] - off[-1]) > 0.5
+    cycle = Cycle(t, np.zeros(n), ambient_C=ambient, current_A=current)
+    sim = simulate(cycle, params, t0_C=5.0, soc0_pct=soc0, drive_from="current",
+                   stop_at_floor=False).timeseries["temperature_C"].to_numpy()  # fmt: skip
+    np.testing.assert_allclose(got, sim, atol=1e-8)
+
+
 def test_temperature_sensitivities_match_finite_differences_with_arrhenius():
     """The analytic dT/dtheta of the kernel (the factor makes tau depend on the state) against
     central differences of the temperature, for every kernel parameter and T_0."""
@@ -400,8 +444,17 @@ def test_temperature_sensitivities_match_finite_differences_with_arrhenius():
     n = 3000
     t = np.arange(n, dtype=float)
     i = 80 * np.sin(t / 50) + 30 + rng.normal(0, 10, n)
+    # with a resistance-SOC table (its factor depends on the current only, not on theta)
+    from evtherm.engine.layout import N_CONSTANTS, pack_scalars, pack_vehicle
+    from evtherm.engine.step import run_constants
+
+    table = {"soc_pct": [20.0, 60.0, 90.0], "factor": [1.5, 1.0, 1.2]}
+    constants = np.empty(N_CONSTANTS)
+    soc_params = BASE.with_values({"battery.resistance_soc_factor": table})
+    run_constants(pack_scalars(soc_params), pack_vehicle(soc_params), constants, 1, 0)
     arrays = {"t": t, "i": i, "amb": np.full(n, 15.0), "heat": np.zeros(n),
-              "starts": np.array([0, 1500]), "inv_ref": 1 / 298.0}  # fmt: skip
+              "starts": np.array([0, 1500]), "inv_ref": 1 / 298.0,
+              "soc0": np.array([95.0, 70.0]), "constants": constants}  # fmt: skip
     theta = np.array([15.0, 0.01, 5.0, 0.1, 2e4, 30000.0])
     t0 = np.array([10.0, 12.0])
     _, sens, s0, _ = th._run(arrays, t0, theta, 0.0, True, False)

@@ -67,6 +67,10 @@ PARAMS = {
         "battery.activation_energy_J_mol": 35000.0,
         "battery.ocv_temperature_shift": 1.0,
         "battery.cutoff_voltage_V": 250.0,
+        "battery.resistance_soc_factor": {
+            "soc_pct": [5.0, 30.0, 70.0, 90.0, 100.0],
+            "factor": [1.5, 1.1, 0.95, 1.05, 1.3],
+        },
         "battery.charge_power_limit_W": 15000.0,
         "battery.discharge_power_limit_W": 30000.0,
         "powertrain.loss_noload_W": 250.0,

@@ -19,11 +19,22 @@ import pytest
 import reference_model as refm
 import reference_responses as ref
 from evtherm import bms, simulate
-from evtherm.battery import arrhenius_factor, open_circuit_voltage_at_temperature_V
+from evtherm.battery import (
+    arrhenius_factor,
+    open_circuit_voltage_at_temperature_V,
+    soc_resistance_factor,
+)
 from evtherm.cycles import Cycle
 from evtherm.engine import compile as engine_compile
 from evtherm.engine import step
-from evtherm.engine.layout import LIMIT_NONE, LIMIT_REGEN, LIMIT_TRACE_MISS
+from evtherm.engine.layout import (
+    LIMIT_NONE,
+    LIMIT_REGEN,
+    LIMIT_TRACE_MISS,
+    N_CONSTANTS,
+    pack_scalars,
+    pack_vehicle,
+)
 from evtherm.params import load_params
 from evtherm.powertrain import battery_power_W
 from evtherm.vehicle import air_density_kg_m3, drive_air_density_kg_m3, pressure_at_elevation_Pa
@@ -60,6 +71,46 @@ def test_arrhenius_factor_step_and_twin(term):
     # cold raises the resistance, and E_a = 0 is exactly 1
     assert f(0.0, 30000.0 / 8.314, 1.0 / 298.0) > 3.0
     assert f(-30.0, 0.0, 1.0 / 298.0) == 1.0
+
+
+SOC_TABLES = [
+    ([0.0, 100.0], [1.0, 1.0]),  # on, at 1 everywhere
+    ([0.0, 100.0], [1.6, 0.9]),
+    ([20.0, 60.0], [1.25, 1.0]),  # flat below 20 and above 60 %
+    ([0.0, 9.0, 20.0, 35.0, 50.0, 65.0, 80.0, 90.0, 95.0, 97.0, 99.0, 100.0],
+     [1.5, 1.2, 1.05, 1.0, 0.98, 0.97, 0.99, 1.04, 1.1, 1.2, 1.3, 1.45]),  # 12 points
+    ([5.0, 5.5, 70.0], [3.0, 1.1, 0.8]),  # a steep first segment
+]  # fmt: skip
+
+
+def _constants(p):
+    c = np.empty(N_CONSTANTS)
+    step.run_constants(pack_scalars(p), pack_vehicle(p), c, 1, 0)
+    return c
+
+
+def test_soc_factor_step_and_twin(term):
+    f = term("soc_factor")
+    base = base_params()
+    for soc_pts, fac_pts in SOC_TABLES:
+        table = {"soc_pct": soc_pts, "factor": fac_pts}
+        c = _constants(base.with_values({"battery.resistance_soc_factor": table}))
+        socs = [*soc_pts, *(x - 1e-9 for x in soc_pts), *(x + 1e-9 for x in soc_pts),
+                -5.0, 0.0, 100.0, 103.0, *RNG.uniform(-5, 105, 60)]  # fmt: skip
+        for soc in socs:
+            want = ref.soc_factor(soc, soc_pts, fac_pts)
+            assert f(c, 1, 0, soc) == pytest.approx(want, rel=1e-14), (soc_pts, soc)
+            twin = float(soc_resistance_factor(soc, soc_pts, fac_pts))
+            assert twin == pytest.approx(want, rel=1e-14), (soc_pts, soc)
+    # off (no table, or an empty one): exactly 1 at any SOC, in the step and the twin
+    for off in (
+        base,
+        base.with_values({"battery.resistance_soc_factor": {"soc_pct": [], "factor": []}}),
+    ):
+        c = _constants(off)
+        for soc in (-3.0, 0.0, 42.0, 100.0, 120.0):
+            assert f(c, 1, 0, soc) == 1.0
+            assert float(soc_resistance_factor(soc, *off.battery.resistance_soc())) == 1.0
 
 
 def test_exp_small_against_math_exp(term):
@@ -239,6 +290,8 @@ ALONE = {
                         "battery.discharge_limit_floor_fraction": 0.4,
                         "battery.limit_cold_C": 0.0, "battery.limit_warm_C": 30.0,
                         "battery.discharge_limit_cold_fraction": 0.6},
+    "soc_table": {"battery.resistance_soc_factor": {
+        "soc_pct": [10.0, 40.0, 80.0, 86.0, 95.0], "factor": [1.6, 1.1, 0.95, 1.2, 1.4]}},
 }  # fmt: skip
 ALONE["all"] = {k: v for values in ALONE.values() for k, v in values.items()}
 # the road-load form: its C term scales with the density of the ambient (C_ref*rho/rho_ref)
@@ -283,6 +336,8 @@ def test_each_response_in_a_whole_run_row_by_row(case):
     for j in range(rows):
         temp, soc = float(ts["temperature_C"][j]), float(ts["soc_pct"][j])
         factor = ref.arrhenius(temp, b.activation_energy_J_mol, b.reference_temperature_C)
+        table = b.resistance_soc_factor or {"soc_pct": [], "factor": []}
+        factor *= ref.soc_factor(soc, list(table["soc_pct"]), list(table["factor"]))
         r, r_heat = b.resistance_ohm * factor, th.resistance_ohm * factor
         u_oc = 330.0 + 0.7 * soc
         if b.ocv_temperature_shift:
@@ -336,6 +391,9 @@ def test_each_response_in_a_whole_run_row_by_row(case):
             assert ts["temperature_C"][j + 1] == pytest.approx(want, rel=0, abs=1e-9), where
     if case in ("charge_limit", "all"):
         assert hits["regen"] > 5, hits  # the limit acts in this run
+    if case == "soc_table":  # the run crosses the 86 % point: the factor changes slope there
+        soc = ts["soc_pct"]
+        assert soc.max() > 86.5 and soc.min() < 85.5, (soc.min(), soc.max())
     if case in ("discharge_limit", "all"):
         assert hits["miss"] > 5, hits
 

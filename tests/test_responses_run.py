@@ -43,11 +43,21 @@ def test_every_term_at_its_off_value_changes_nothing():
         "battery.ocv_temperature_shift": 0.0, "battery.cutoff_voltage_V": 0.0,
         "battery.charge_power_limit_W": 0.0, "battery.discharge_power_limit_W": 0.0,
         "battery.reference_temperature_C": 5.0, "vehicle.elevation_m": 2000.0,
+        "battery.resistance_soc_factor": {"soc_pct": [], "factor": []},
     })  # fmt: skip
     a = simulate("sinusoid", p, ambient_C=-10.0)
     b = simulate("sinusoid", off, ambient_C=-10.0)
     for col in ("current_A", "voltage_V", "temperature_C", "soc_pct"):
         assert np.array_equal(a.timeseries[col], b.timeseries[col])
+    # a resistance-SOC table at 1 everywhere switches the responsive row on, and changes nothing
+    unity = p.with_values({"battery.resistance_ohm": 0.1, "battery.resistance_soc_factor": {
+        "soc_pct": [0.0, 35.0, 100.0], "factor": [1.0, 1.0, 1.0]}})  # fmt: skip
+    plain = simulate("sinusoid", unity.with_values({"battery.resistance_soc_factor": None}),
+                     ambient_C=-10.0)  # fmt: skip
+    c = simulate("sinusoid", unity, ambient_C=-10.0)
+    for col in ("current_A", "voltage_V", "temperature_C", "soc_pct", "resistance_ohm"):
+        np.testing.assert_allclose(c.timeseries[col], plain.timeseries[col], rtol=1e-12,
+                                   atol=1e-12, err_msg=col)  # fmt: skip
     assert (b.timeseries["regen_limited"] == 0).all() and (b.timeseries["trace_miss"] == 0).all()
     assert b.summary["trace_miss_s"] == 0.0
 
@@ -208,6 +218,57 @@ def test_halving_dt_halves_the_error_of_the_coupled_step():
         for q in range(2):
             ratio = errors[k][q] / errors[k + 1][q]
             assert 1.8 < ratio < 2.2, (k, q, errors)
+
+
+def test_halving_dt_halves_the_error_with_the_resistance_against_soc():
+    """R(T, SOC) = R_ref f_T(T) f_SOC(SOC), both factors held from each step's start: first
+    order in dt against scipy's ODE solution of the coupled temperature and SOC (the table's
+    line written out by hand, tests/reference_responses.py)."""
+    from scipy.integrate import solve_ivp
+
+    import reference_responses as ref
+
+    r_ref, r_heat_ref, ea, ua, cap_j, ah = 0.12, 0.25, 30000.0, 15.0, 60000.0, 56.0
+    amb, u_oc, duration = 0.0, 360.0, 1200.0
+    table = {"soc_pct": [60.0, 85.0, 100.0], "factor": [2.2, 1.5, 1.0]}
+    p = _flat(
+        {
+            "battery.resistance_ohm": r_ref,
+            "battery.activation_energy_J_mol": ea,
+            "thermal.resistance_ohm": r_heat_ref,
+            "thermal.conductance_W_K": ua,
+            "thermal.heat_capacity_J_K": cap_j,
+            "thermal.entropic_V_K": 0.0,
+            "powertrain.efficiency_drive": 1.0,
+            "battery.resistance_soc_factor": table,
+        }
+    )
+    v = 120 / 3.6
+    probe = simulate(_constant(120.0, 10.0), p, ambient_C=amb, t0_C=amb).timeseries
+    power = float(probe["force_N"].iloc[3]) * v
+
+    def rhs(_t, y):
+        f = ref.arrhenius(y[0], ea, 25.0) * ref.soc_factor(y[1], table["soc_pct"],
+                                                           table["factor"])  # fmt: skip
+        r = r_ref * f
+        i = (u_oc - math.sqrt(u_oc * u_oc - 4 * r * power)) / (2 * r)
+        heat = r_heat_ref * f * i * i - ua * (y[0] - amb)
+        return [heat / cap_j, -100 * i / (3600 * ah)]
+
+    ode = solve_ivp(rhs, (0.0, duration), [amb, 97.0], method="LSODA", rtol=1e-12, atol=1e-12,
+                    max_step=2.0)  # fmt: skip
+    t_ref, soc_ref = ode.y[0, -1], ode.y[1, -1]
+    assert soc_ref < 80.0  # the run crosses the 85 % point
+    errors = []
+    for dt in (40.0, 20.0, 10.0, 5.0):
+        ts = simulate(_constant(120.0, duration, dt), p, ambient_C=amb, t0_C=amb,
+                      soc0_pct=97.0).timeseries  # fmt: skip
+        errors.append((abs(ts["temperature_C"].iloc[-1] - t_ref),
+                       abs(ts["soc_pct"].iloc[-1] - soc_ref)))  # fmt: skip
+    for k in range(len(errors) - 1):
+        for q in range(2):
+            ratio = errors[k][q] / errors[k + 1][q]
+            assert 1.7 < ratio < 2.3, (k, q, errors)
 
 
 def test_batch_summary_agrees_with_simulate_with_every_term_on():

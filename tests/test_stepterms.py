@@ -12,7 +12,11 @@ import numpy as np
 import pytest
 
 from evtherm import bms
-from evtherm.battery import arrhenius_factor, open_circuit_voltage_at_temperature_V
+from evtherm.battery import (
+    arrhenius_factor,
+    open_circuit_voltage_at_temperature_V,
+    soc_resistance_factor,
+)
 from evtherm.constants import GAS_CONSTANT_J_MOL_K, KELVIN_OFFSET
 from evtherm.engine import compile as engine_compile
 from evtherm.engine import step
@@ -48,6 +52,27 @@ def test_resistance_factor(term):
         got = f(t[k], ea[k] / GAS_CONSTANT_J_MOL_K, 1.0 / (t_ref[k] + KELVIN_OFFSET))
         assert got == pytest.approx(float(arrhenius_factor(t[k], ea[k], t_ref[k])), rel=1e-13)
     assert f(-20.0, 0.0, 1.0 / 298.0) == 1.0
+
+
+def _random_soc_table():
+    n = int(RNG.integers(2, 13))
+    soc = np.sort(RNG.choice(np.arange(0.0, 100.5, 0.5), n, replace=False))
+    return {"soc_pct": soc.tolist(), "factor": RNG.uniform(0.5, 2.5, n).tolist()}
+
+
+def test_soc_factor(term):
+    from evtherm.engine.layout import N_CONSTANTS, pack_scalars, pack_vehicle
+
+    f = term("soc_factor")
+    base = load_params("paper-table2")
+    for _ in range(60):
+        table = _random_soc_table()
+        p = base.with_values({"battery.resistance_soc_factor": table})
+        c = np.empty(N_CONSTANTS)
+        step.run_constants(pack_scalars(p), pack_vehicle(p), c, 1, 0)
+        for soc in RNG.uniform(-10, 110, 20):
+            want = float(soc_resistance_factor(soc, table["soc_pct"], table["factor"]))
+            assert f(c, 1, 0, soc) == pytest.approx(want, rel=1e-13)
 
 
 def test_ocv_and_air_density(term):
@@ -140,6 +165,7 @@ def test_row_with_every_term_on_equals_the_numpy_chain(term):
             "powertrain.loss_linear": RNG.uniform(0, 0.08),
             "powertrain.loss_quadratic_per_W": RNG.uniform(0, 3e-6),
             "powertrain.accessory_power_W": RNG.uniform(0, 600),
+            "battery.resistance_soc_factor": _random_soc_table() if k % 4 else None,
         }
         if road:
             values |= {"vehicle.road_load_A_N": 130.0, "vehicle.road_load_B_N_per_mps": 1.5,
@@ -163,6 +189,7 @@ def test_row_with_every_term_on_equals_the_numpy_chain(term):
         want_rho = float(air_density_kg_m3(ambient, h if own else p.vehicle.elevation_m))
         want_force = float(vehicle_force(p.vehicle, speed, accel, grade, 0.0, want_rho))
         want_factor = float(arrhenius_factor(temperature, b.activation_energy_J_mol, 25.0))
+        want_factor *= float(soc_resistance_factor(soc, *b.resistance_soc()))
         want_u = float(open_circuit_voltage_at_temperature_V(
             u_curve, temperature, p.thermal.entropic_V_K, 25.0))  # fmt: skip
         r = b.resistance_ohm * want_factor

@@ -1259,3 +1259,112 @@ def open_circuit_voltage_at_temperature_V(
     shift = slope_V_K * (np.asarray(temperature_C, dtype=float) - float(reference_temperature_C))
     out = np.asarray(ocv_reference_V, dtype=float) + shift
     return out[()] if out.ndim == 0 else out
+
+
+# --------------------------------------------------------------------------------------------
+# Resistance against SOC (issue 11, item 1: R(T, SOC) = R_ref * f_T(T) * f_SOC(SOC))
+# --------------------------------------------------------------------------------------------
+#: Most points a resistance-SOC table may have: the compiled step keeps them in fixed slots
+#: of its run constants (:mod:`evtherm.engine.layout`).
+RESISTANCE_SOC_MAX_POINTS = 12
+#: The entries of the ``battery.resistance_soc_factor`` table.
+RESISTANCE_SOC_KEYS = ("soc_pct", "factor")
+
+
+def resistance_soc_table(
+    d: Mapping[str, Any] | None, where: str = "battery.resistance_soc_factor"
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(soc_pct, factor)`` of a resistance-SOC table, checked; two empty arrays when off.
+
+    Parameters
+    ----------
+    d : mapping or None
+        ``{"soc_pct": [...], "factor": [...]}``: the relative resistance ``f_SOC`` [-] at
+        strictly increasing SOC [%] within 0..100, 2 to :data:`RESISTANCE_SOC_MAX_POINTS`
+        points, every factor finite and > 0. None, or both lists empty: off (``f_SOC = 1``).
+    where : str
+        The key of the table, used in error messages.
+
+    Raises
+    ------
+    ParameterError
+        Naming the key (and the list index) of the first bad entry.
+
+    Examples
+    --------
+    >>> soc, f = resistance_soc_table({"soc_pct": [10, 50, 90], "factor": [1.3, 1.0, 1.1]})
+    >>> f.tolist()
+    [1.3, 1.0, 1.1]
+    """
+    empty = np.empty(0)
+    if d is None:
+        return empty, empty
+    if not isinstance(d, Mapping):
+        raise ParameterError(
+            f"{where} = {_show(d)}: expected a table {{ soc_pct = [...], factor = [...] }}"
+        )
+    for key in d:
+        if key not in RESISTANCE_SOC_KEYS:
+            raise ParameterError(f"{where}.{key}: unknown key; expected soc_pct and factor")
+    for key in RESISTANCE_SOC_KEYS:
+        if key not in d:
+            raise ParameterError(f"{where}.{key}: missing (the table needs soc_pct and factor)")
+    soc = _number_array(d["soc_pct"], f"{where}.soc_pct")
+    factor = _number_array(d["factor"], f"{where}.factor")
+    if soc.size != factor.size:
+        raise ParameterError(
+            f"{where}.soc_pct has {soc.size} entries and {where}.factor has {factor.size}: "
+            "expected the same number"
+        )
+    if soc.size == 0:
+        return empty, empty
+    if not 2 <= soc.size <= RESISTANCE_SOC_MAX_POINTS:
+        raise ParameterError(
+            f"{where}.soc_pct: {soc.size} entries; expected 2 to {RESISTANCE_SOC_MAX_POINTS} "
+            "(or none: off)"
+        )
+    out = np.flatnonzero((soc < SOC_MIN_PCT) | (soc > SOC_MAX_PCT))
+    if out.size:
+        i = out[0]
+        raise ParameterError(
+            f"{where}.soc_pct[{i}] = {_show(soc[i])}: expected an SOC within 0..100 [%]"
+        )
+    dec = np.flatnonzero(np.diff(soc) <= 0.0)
+    if dec.size:
+        i = dec[0] + 1
+        raise ParameterError(
+            f"{where}.soc_pct[{i}] = {_show(soc[i])} is not greater than {where}.soc_pct[{i - 1}]"
+            f" = {_show(soc[i - 1])}: expected strictly increasing SOC"
+        )
+    nonpos = np.flatnonzero(factor <= 0.0)
+    if nonpos.size:
+        i = nonpos[0]
+        raise ParameterError(
+            f"{where}.factor[{i}] = {_show(factor[i])}: expected a relative resistance > 0"
+        )
+    soc.setflags(write=False)
+    factor.setflags(write=False)
+    return soc, factor
+
+
+def soc_resistance_factor(soc_pct: Any, table_soc_pct: Any, table_factor: Any) -> np.ndarray:
+    """Relative resistance against SOC, ``f_SOC(SOC)`` [-]: linear between the table's points,
+    the end values beyond them; exactly 1 for an empty table (off).
+
+    ``R(T, SOC) = R_ref * f_T(T) * f_SOC(SOC)`` with ``f_T`` :func:`arrhenius_factor`: one factor
+    for the terminal-voltage drop and the ohmic heat (``battery.resistance_ohm`` and
+    ``thermal.resistance_ohm``), evaluated at the SOC at the start of each step. Twin of
+    :func:`evtherm.engine.step.soc_factor`.
+
+    Examples
+    --------
+    >>> float(soc_resistance_factor(30.0, [10.0, 50.0], [1.4, 1.0]))
+    1.2
+    """
+    soc = np.asarray(soc_pct, dtype=float)
+    x = np.asarray(table_soc_pct, dtype=float)
+    if x.size == 0:
+        out = np.ones_like(soc)
+    else:
+        out = np.interp(soc, x, np.asarray(table_factor, dtype=float))
+    return out[()] if out.ndim == 0 else out

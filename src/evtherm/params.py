@@ -177,6 +177,10 @@ class BatteryParams:
     - ``activation_energy_J_mol`` > 0: Arrhenius factor
       ``f(T) = exp(E_a/8.314*(1/T - 1/T_ref))`` on ``resistance_ohm`` and on
       ``thermal.resistance_ohm`` (one factor for the voltage drop and the ohmic heat).
+    - ``resistance_soc_factor = {soc_pct = [...], factor = [...]}``: a relative resistance
+      ``f_SOC`` against SOC (linear between the points, flat beyond), multiplying the same one
+      factor: ``R(T, SOC) = R_ref f_T(T) f_SOC(SOC)``
+      (:func:`evtherm.battery.resistance_soc_table`).
     - ``ocv_temperature_shift = 1``: ``U_oc(SOC, T) = U_oc(SOC) + dU/dT*(T - T_ref)`` with
       ``dU/dT = -thermal.entropic_V_K`` (the coefficient of the entropic heat).
     - ``cutoff_voltage_V`` > 0: a discharge ends when the terminal voltage falls below it.
@@ -191,6 +195,7 @@ class BatteryParams:
     soc_floor_pct: float = 0.0
     voltage_curve: dict | None = None
     activation_energy_J_mol: float = 0.0
+    resistance_soc_factor: dict | None = None
     reference_temperature_C: float = 25.0
     ocv_temperature_shift: float = 0.0
     cutoff_voltage_V: float = 0.0
@@ -217,6 +222,7 @@ class BatteryParams:
             MAX_ACTIVATION_ENERGY_J_MOL,
         )  # fmt: skip
         _within("battery.reference_temperature_C", self.reference_temperature_C, -40.0, 80.0)
+        self.resistance_soc()
         _flag("battery.ocv_temperature_shift", self.ocv_temperature_shift)
         _non_negative("battery.cutoff_voltage_V", self.cutoff_voltage_V)
         if self.cutoff_voltage_V > 0:
@@ -246,6 +252,18 @@ class BatteryParams:
             "battery.discharge_limit_floor_fraction", self.discharge_limit_floor_fraction,
             0.0, 1.0, open_low=True,
         )  # fmt: skip
+
+    def resistance_soc(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(soc_pct, factor)`` of ``resistance_soc_factor``, checked (empty arrays: off)."""
+        from . import battery
+
+        cached = self.__dict__.get("_resistance_soc")
+        if cached is None:
+            cached = battery.resistance_soc_table(
+                self.resistance_soc_factor, where="battery.resistance_soc_factor"
+            )
+            object.__setattr__(self, "_resistance_soc", cached)
+        return cached
 
     def curve(self):
         """The pack open-circuit voltage curve (a constant one when none is set)."""
@@ -457,7 +475,7 @@ GROUPS: dict[str, type] = {
 }
 
 #: Keys whose value is not a scalar number.
-_TABLE_KEYS = {"battery.voltage_curve"}
+_TABLE_KEYS = {"battery.voltage_curve", "battery.resistance_soc_factor"}
 
 
 @dataclass(frozen=True)
@@ -505,6 +523,8 @@ class Params:
             temperature_used = True
         if not temperature_used:
             out.add("battery.reference_temperature_C")
+        if b.resistance_soc()[0].size == 0:
+            out.add("battery.resistance_soc_factor")
         if b.cutoff_voltage_V == 0.0:
             out.add("battery.cutoff_voltage_V")
         charge, discharge = b.charge_power_limit_W > 0, b.discharge_power_limit_W > 0

@@ -225,6 +225,31 @@ P_HEATER_COP_SLOPE = _S.slot("P_HEATER_COP_SLOPE", "hvac.heater_cop_per_K")
 P_AC_COP = _S.slot("P_AC_COP", "hvac.ac_cop_at_25C")
 P_AC_COP_SLOPE = _S.slot("P_AC_COP_SLOPE", "hvac.ac_cop_per_K")
 P_TO_PACK = _S.slot("P_TO_PACK", "hvac.heater_to_pack_fraction", fast=False)
+#: the resistance against SOC (issue 11, item 1): ``battery.resistance_soc_factor`` as
+#: ``RSOC_POINTS`` fixed slots, its points then the last one repeated (no table: SOC 0, factor
+#: 1); P_RSOC_ON is 1 when the table is given
+RSOC_POINTS = 12  # battery.RESISTANCE_SOC_MAX_POINTS
+
+
+def _rsoc_point(column: int, k: int) -> Callable[[Any], float]:
+    def derive(p) -> float:
+        table = p.battery.resistance_soc()[column]
+        if table.size == 0:
+            return 1.0 if column == 1 else 0.0
+        return float(table[min(k, table.size - 1)])
+
+    return derive
+
+
+P_RSOC_ON = _S.slot(
+    "P_RSOC_ON", derive=lambda p: 1.0 if p.battery.resistance_soc()[0].size else 0.0
+)
+P_RSOC_X0 = _S.size
+for _k in range(RSOC_POINTS):
+    _S.slot(f"P_RSOC_X{_k}", derive=_rsoc_point(0, _k))
+P_RSOC_F0 = _S.size
+for _k in range(RSOC_POINTS):
+    _S.slot(f"P_RSOC_F{_k}", derive=_rsoc_point(1, _k))
 N_SCALARS = _S.size
 
 #: The vehicle and powertrain vector (the force is computed inside the loop).
@@ -302,7 +327,13 @@ FAST_KEYS: dict[str, tuple[str, int | None]] = {
     K_HEATER_MAX, K_AC_MAX, K_CAB_SHARE, K_INV_CAB_SHARE, K_TO_PACK, K_HEATER_COP,
     K_HEATER_COP_SLOPE, K_AC_COP, K_AC_COP_SLOPE, K_CAB_INITIAL,
 ) = range(73)  # fmt: skip
-N_CONSTANTS = 73
+#: the resistance against SOC: on/off, then ``RSOC_POINTS`` SOC points, factors and slopes of
+#: the segment starting at each point (0 for the last and the repeated ones)
+K_RSOC_ON = 73
+K_RSOC_X0 = K_RSOC_ON + 1
+K_RSOC_F0 = K_RSOC_X0 + RSOC_POINTS
+K_RSOC_S0 = K_RSOC_F0 + RSOC_POINTS
+N_CONSTANTS = K_RSOC_S0 + RSOC_POINTS
 
 
 # --------------------------------------------------------------------------------------------

@@ -116,6 +116,10 @@ from .layout import (
     K_RESPONSIVE,
     K_ROAD,
     K_ROLLING,
+    K_RSOC_F0,
+    K_RSOC_ON,
+    K_RSOC_S0,
+    K_RSOC_X0,
     K_SOC_FLOOR,
     K_SOC_PER_AS,
     K_SOC_TARGET,
@@ -173,6 +177,9 @@ from .layout import (
     P_Q0,
     P_R_BATTERY,
     P_R_THERMAL,
+    P_RSOC_F0,
+    P_RSOC_ON,
+    P_RSOC_X0,
     P_SOC_FLOOR,
     P_SOC_TARGET,
     P_T_COOLANT,
@@ -181,6 +188,7 @@ from .layout import (
     P_UA,
     P_UA_COOL,
     P_V_MAX,
+    RSOC_POINTS,
     V_ACCESSORY_W,
     V_AIR_DENSITY,
     V_AIR_FROM_AMBIENT,
@@ -213,9 +221,9 @@ STEP_FUNCTIONS = (
     "battery_demand", "solve_current", "cv_clip", "terminal_voltage", "heat_coefficients",
     "run_constants", "row", "advance", "distance_step",
     # responses to temperature and load (issue 11)
-    "exp_small", "resistance_factor", "ocv_at_temperature", "pressure_at_elevation",
-    "air_density", "drive_power", "derating", "charge_limit", "discharge_limit",
-    "current_at_power", "limit_current", "below_cutoff", "responsive_terms",
+    "exp_small", "resistance_factor", "soc_knot", "soc_factor", "ocv_at_temperature",
+    "pressure_at_elevation", "air_density", "drive_power", "derating", "charge_limit",
+    "discharge_limit", "current_at_power", "limit_current", "below_cutoff", "responsive_terms",
     # the cabin and its climate control (issue 12)
     "hvac_cop", "cabin_terms", "cabin_step",
 )  # fmt: skip
@@ -534,6 +542,36 @@ def resistance_factor(temperature_C, ea_over_rg_K, inv_reference_K):
     return 1.0 if ea_over_rg_K == 0.0 else factor
 
 
+def soc_knot(value, soc_pct, soc_k, factor_k, slope_k):
+    """One point of :func:`soc_factor`: the line of the segment starting at ``soc_k`` when
+    ``soc_pct >= soc_k``, else ``value`` (the lower segments' result), as one select."""
+    inside = factor_k + slope_k * (soc_pct - soc_k)
+    return inside if soc_pct >= soc_k else value
+
+
+def soc_factor(c, stride, lane, soc_pct):
+    """Relative resistance against SOC ``f_SOC`` [-] from the run constants
+    (``battery.resistance_soc_factor``): linear between the table's points, the end values
+    beyond them, exactly 1 with no table. The ``RSOC_POINTS`` fixed points are written out
+    (no loop), so that the lock-step lanes, which inline the row, still vectorise over runs.
+    Twin: :func:`evtherm.battery.soc_resistance_factor`."""
+    x, f, g = K_RSOC_X0 * stride + lane, K_RSOC_F0 * stride + lane, K_RSOC_S0 * stride + lane
+    value = c[f]
+    value = soc_knot(value, soc_pct, c[x], c[f], c[g])
+    value = soc_knot(value, soc_pct, c[x + stride], c[f + stride], c[g + stride])
+    value = soc_knot(value, soc_pct, c[x + 2 * stride], c[f + 2 * stride], c[g + 2 * stride])
+    value = soc_knot(value, soc_pct, c[x + 3 * stride], c[f + 3 * stride], c[g + 3 * stride])
+    value = soc_knot(value, soc_pct, c[x + 4 * stride], c[f + 4 * stride], c[g + 4 * stride])
+    value = soc_knot(value, soc_pct, c[x + 5 * stride], c[f + 5 * stride], c[g + 5 * stride])
+    value = soc_knot(value, soc_pct, c[x + 6 * stride], c[f + 6 * stride], c[g + 6 * stride])
+    value = soc_knot(value, soc_pct, c[x + 7 * stride], c[f + 7 * stride], c[g + 7 * stride])
+    value = soc_knot(value, soc_pct, c[x + 8 * stride], c[f + 8 * stride], c[g + 8 * stride])
+    value = soc_knot(value, soc_pct, c[x + 9 * stride], c[f + 9 * stride], c[g + 9 * stride])
+    value = soc_knot(value, soc_pct, c[x + 10 * stride], c[f + 10 * stride], c[g + 10 * stride])
+    value = soc_knot(value, soc_pct, c[x + 11 * stride], c[f + 11 * stride], c[g + 11 * stride])
+    return value if c[K_RSOC_ON * stride + lane] != 0.0 else 1.0
+
+
 def ocv_at_temperature(ocv_reference_V, temperature_C, slope_V_K, reference_C):
     """``U_oc(SOC, T_ref) + dU/dT*(T - T_ref)`` with ``dU/dT = -thermal.entropic_V_K`` (0 when
     the shift is off: ``x + 0.0`` is ``x``). Twin:
@@ -768,6 +806,18 @@ def run_constants(scalars, vehicle, c, stride, lane):
     c[K_CHARGE_COLD * stride + lane] = scalars[P_CHARGE_COLD_FRACTION]
     c[K_DISCHARGE_COLD * stride + lane] = scalars[P_DISCHARGE_COLD_FRACTION]
     c[K_DISCHARGE_FLOOR * stride + lane] = scalars[P_DISCHARGE_FLOOR_FRACTION]
+    # the resistance against SOC: points, factors, and the slope of the segment at each point
+    c[K_RSOC_ON * stride + lane] = 1.0 if scalars[P_RSOC_ON] != 0.0 else 0.0
+    for k in range(RSOC_POINTS):
+        x_k = scalars[P_RSOC_X0 + k]
+        f_k = scalars[P_RSOC_F0 + k]
+        last = k == RSOC_POINTS - 1
+        x_next = x_k if last else scalars[P_RSOC_X0 + k + 1]
+        f_next = f_k if last else scalars[P_RSOC_F0 + k + 1]
+        width = x_next - x_k
+        c[(K_RSOC_X0 + k) * stride + lane] = x_k
+        c[(K_RSOC_F0 + k) * stride + lane] = f_k
+        c[(K_RSOC_S0 + k) * stride + lane] = (f_next - f_k) / width if width > 0.0 else 0.0
     c[K_LOSS_C0 * stride + lane] = vehicle[V_LOSS_NOLOAD_W]
     c[K_LOSS_C1 * stride + lane] = vehicle[V_LOSS_LINEAR]
     c[K_LOSS_C2 * stride + lane] = vehicle[V_LOSS_QUADRATIC]
@@ -804,6 +854,7 @@ def responsive_terms(scalars, vehicle):
     columns of many (``scalars[P_X]`` an array: the lock-step batch chooses its versions)."""
     return (
         (scalars[P_ACTIVATION_ENERGY] / GAS_CONSTANT_J_MOL_K != 0.0)
+        | (scalars[P_RSOC_ON] != 0.0)
         | ((scalars[P_OCV_SHIFT] != 0.0) & (scalars[P_ENTROPIC] != 0.0))
         | (scalars[P_CUTOFF_V] > 0.0)
         | (scalars[P_CHARGE_LIMIT_W] > 0.0)
@@ -839,7 +890,7 @@ def row(
 
     The responses' coefficients are evaluated from the state at ``t_j`` and held over the
     step (the exact step of Eq. 16 stays exact for them; the coupling is first order in dt):
-    the Arrhenius factor of both resistances, ``U_oc(SOC, T)``, the air density of the
+    the Arrhenius and SOC factors of both resistances, ``U_oc(SOC, T)``, the air density of the
     ambient, the powertrain losses and accessory load, the BMS power limits.
 
     Returns ``(mode, btms_heat_W, btms_elec_W, force_N, current_A, feasible, cv_phase,
@@ -874,9 +925,10 @@ def row(
     r_batt = c[K_R_BATT * stride + lane]
     r_heat = c[K_R_HEAT * stride + lane]
     if responsive:
+        # R(T, SOC) = R_ref f_T(T) f_SOC(SOC): one factor, at the row's T and SOC (x*1.0 is x)
         factor = resistance_factor(
             temperature, c[K_EA_OVER_RG * stride + lane], c[K_INV_T_REF * stride + lane]
-        )
+        ) * soc_factor(c, stride, lane, soc)
         r_batt = r_batt * factor
         r_heat = r_heat * factor
         u_oc = ocv_at_temperature(

@@ -25,7 +25,15 @@ from scipy import optimize
 from ..constants import GAS_CONSTANT_J_MOL_K as GAS_CONSTANT
 from ..constants import KELVIN_OFFSET
 from ..engine import compile as engine_compile
-from ..engine.step import heat_coefficients, phi, resistance_factor, temperature_step
+from ..engine.layout import K_SOC_PER_AS, N_CONSTANTS, pack_scalars, pack_vehicle
+from ..engine.step import (
+    heat_coefficients,
+    phi,
+    resistance_factor,
+    run_constants,
+    soc_factor,
+    temperature_step,
+)
 from ..errors import InputError
 from ..params import Params
 from .data import DriveArrays, concat, require
@@ -75,9 +83,11 @@ def temperature_kernel(
     heat_W: np.ndarray,
     starts: np.ndarray,
     initial_C: np.ndarray,
+    soc_initial_pct: np.ndarray,
     theta: np.ndarray,
     heat_gain: float,
     inv_reference_K: float,
+    constants: np.ndarray,
     temperature: np.ndarray,
     sens: np.ndarray,
     sens_t0: np.ndarray,
@@ -87,11 +97,14 @@ def temperature_kernel(
     """Temperature by the exact step (Eq. 16) over concatenated drives, with sensitivities.
 
     ``theta = (UA, C_entrop, Q_0, R, C_therm, E_a)``; drive ``k`` starts at row ``starts[k]``
-    at ``initial_C[k]``. The ohmic heat is ``R*f(T)*i^2`` with the engine's Arrhenius factor
-    ``f(T) = exp(E_a/R_g*(1/T - 1/T_ref))`` at the row's (model) temperature
-    (:func:`evtherm.engine.step.resistance_factor`; exactly 1 when ``E_a = 0``), as in the
-    engine's row. Writes ``temperature[j]``, ``sens[j, m] = dT_j/dtheta_m``, ``sens_t0[j] =
-    dT_j/dT_0`` (of the row's own drive) and ``sens_gain[j] = dT_j/d gain``. The heat
+    at ``initial_C[k]`` and SOC ``soc_initial_pct[k]``. The ohmic heat is ``R*f*i^2`` with the
+    engine's factor ``f = f_T(T) f_SOC(SOC)``: Arrhenius ``exp(E_a/R_g*(1/T - 1/T_ref))`` at the
+    row's (model) temperature (:func:`evtherm.engine.step.resistance_factor`; exactly 1 when
+    ``E_a = 0``) times the resistance against SOC of the run constants ``constants``
+    (:func:`evtherm.engine.step.soc_factor`; exactly 1 without a table) at the row's SOC,
+    counted from the current as the engine's step does, as in the engine's row. Writes
+    ``temperature[j]``, ``sens[j, m] = dT_j/dtheta_m``, ``sens_t0[j] = dT_j/dT_0`` (of the
+    row's own drive) and ``sens_gain[j] = dT_j/d gain``. The heat
     coefficients, the factor, phi and the step are the engine's (:mod:`evtherm.engine.step`);
     only the sensitivity recursion is written here (the factor makes ``tau`` depend on the
     state, so ``dT_j/dT_{j-1} = exp(-eta dt) + dt*phi*d tau/dT``).
@@ -106,9 +119,12 @@ def temperature_kernel(
     s = np.zeros(6)
     s_t0 = 1.0
     s_g = 0.0
+    soc_per_As = constants[K_SOC_PER_AS]
+    soc = 0.0
     for j in range(n):
         if k < n_drives and j == starts[k]:
             temperature[j] = initial_C[k]
+            soc = soc_initial_pct[k]
             for m in range(6):
                 s[m] = 0.0
             s_t0 = 1.0
@@ -118,12 +134,15 @@ def temperature_kernel(
             jp = j - 1
             tp = temperature[jp]
             i = current_A[jp]
-            factor = resistance_factor(tp, ea_over_rg, inv_reference_K)
+            factor = resistance_factor(tp, ea_over_rg, inv_reference_K) * soc_factor(
+                constants, 1, 0, soc
+            )
+            dt = time_s[j] - time_s[jp]
+            soc = soc - i * dt * soc_per_As
             tau, eta = heat_coefficients(
                 i, ua, ua * ambient_C[jp], heat_gain * heat_W[jp], r * factor, ce,
                 entropic_offset, q0, inv_c,
             )  # fmt: skip
-            dt = time_s[j] - time_s[jp]
             x = -eta * dt
             ph = phi(x)
             temperature[j] = temperature_step(tp, tau, eta, dt, ph)
@@ -215,8 +234,18 @@ def _stack(drives, params, current, heat_W) -> dict:
     heat = np.concatenate(heat_W) if heat_W is not None else np.zeros_like(t)
     starts = np.array([s.start for s in segments], dtype=np.int64)
     inv_ref = 1.0 / (params.battery.reference_temperature_C + KELVIN_OFFSET)
+    # the SOC of each drive's first row (the resistance against SOC): the drive's own first
+    # reading when it logs one, else the parameter set's initial SOC (as evtherm validate)
+    soc0 = [
+        float(d.soc_pct[0]) if d.soc_pct is not None and len(d.soc_pct) else
+        float(params.battery.soc_initial_pct)
+        for d in drives
+    ]  # fmt: skip
+    constants = np.empty(N_CONSTANTS)
+    run_constants(pack_scalars(params), pack_vehicle(params), constants, 1, 0)
     return {
         "inv_ref": float(inv_ref),
+        "soc0": np.array(soc0, dtype=float), "constants": constants,
         "t": np.ascontiguousarray(t), "i": np.ascontiguousarray(i, dtype=float),
         "amb": np.ascontiguousarray(amb), "heat": np.ascontiguousarray(heat, dtype=float),
         "starts": starts, "segments": segments,
@@ -232,8 +261,9 @@ def _run(arrays, initial, theta, gain, with_sens, jit=True):
     sg = np.empty(n) if with_sens else np.empty(1)
     get_kernel(jit)(
         arrays["t"], arrays["i"], arrays["amb"], arrays["heat"], arrays["starts"],
-        np.ascontiguousarray(initial, dtype=float), np.ascontiguousarray(theta, dtype=float),
-        float(gain), arrays["inv_ref"], temp, sens, s0, sg, with_sens,
+        np.ascontiguousarray(initial, dtype=float), arrays["soc0"],
+        np.ascontiguousarray(theta, dtype=float), float(gain), arrays["inv_ref"],
+        arrays["constants"], temp, sens, s0, sg, with_sens,
     )  # fmt: skip
     return temp, sens, s0, sg
 
