@@ -537,6 +537,33 @@ def arrhenius_fit(r_sum: dict, key: str, t_ref_C: float = 25.0) -> dict:
     }
 
 
+def soc_factor_profiles(hppc: pd.DataFrame, key: str = "R_10s_ohm") -> dict:
+    """The pulse resistance against SOC, relative to its mean over ``R_BAND_PCT``, per
+    temperature: ``{T: (soc_pct, factor)}`` on the lab (C/15) SOC scale, SOC increasing.
+
+    The band mean is the value ``battery.resistance_ohm`` is made of (25 C), so the factor of the
+    reference temperature is 1 on average over the band and the preset keeps its resistance.
+    """
+    out = {}
+    for temp_C, g in hppc.groupby("temperature_C"):
+        g = g.sort_values("soc_pct")
+        band = g["soc_pct"].between(*R_BAND_PCT)
+        ref = float(g.loc[band, key].mean())
+        out[float(temp_C)] = (g["soc_pct"].to_numpy(), g[key].to_numpy() / ref)
+    return out
+
+
+def usable_soc_factor(soc_lab: np.ndarray, factor: np.ndarray, reserve_pct: float) -> dict:
+    """The factor on the usable SOC scale of the preset (``usable_window_table``): the pulses
+    inside the usable window at their usable SOC, plus the value at usable 0 % (the lab
+    reserve) interpolated between the two pulses around it."""
+    soc_u = (soc_lab - reserve_pct) * 100.0 / (100.0 - reserve_pct)
+    inside = (soc_u > 0.0) & (soc_u <= 100.0 + 1e-9)
+    f0 = float(np.interp(reserve_pct, soc_lab, factor))
+    soc = np.concatenate([[0.0], np.minimum(soc_u[inside], 100.0)])
+    return {"soc_pct": soc, "factor": np.concatenate([[f0], factor[inside]])}
+
+
 def entropic_from_hppc(hppc: pd.DataFrame) -> pd.DataFrame:
     """dU/dT from the 1 h rest voltages before each pulse at 10, 25, 40 C (same Ah removed).
 
@@ -956,6 +983,28 @@ def main(argv: list[str] | None = None) -> int:
             + " %"
         )
 
+    # (i) resistance against SOC
+    profiles = soc_factor_profiles(hppc)
+    print(
+        "== (i) resistance against SOC: HPPC 10 s discharge resistance / its mean over SOC "
+        f"{R_BAND_PCT[0]:g}-{R_BAND_PCT[1]:g} % (the value of battery.resistance_ohm at 25 C)"
+    )
+    for temp_C, (soc_l, fac) in profiles.items():
+        print(
+            f"   {temp_C:4.0f} C at lab SOC "
+            + _fmt_list(soc_l, ".1f")
+            + ": "
+            + _fmt_list(fac, ".3f")
+        )
+    f25 = profiles[25.0][1]
+    for temp_C in (10.0, 40.0):
+        dev = profiles[temp_C][1] - f25
+        print(
+            f"   {temp_C:g} C minus 25 C: " + _fmt_list(dev, "+.3f")
+            + f" (rms {np.sqrt(np.mean(dev**2)):.3f}; one 1 mV step of the logged voltage is "
+            f"{1e-3 / 30.0 / r_sum[25.0]['R_10s_ohm']:.3f})"
+        )
+
     # (e) capacity
     print("== (e) capacity")
     caps = {
@@ -1002,6 +1051,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("   soc_pct = " + _fmt_list(usable["soc_pct"], ".0f"))
     print("   voltage_V = " + _fmt_list(usable["voltage_V"], ".3f"))
+    rsoc = usable_soc_factor(*profiles[25.0], usable["reserve_pct"])
+    print("   [battery.resistance_soc_factor] (25 C profile of (i) on the usable SOC scale)")
+    print("   soc_pct = " + _fmt_list(rsoc["soc_pct"], ".1f"))
+    print("   factor = " + _fmt_list(rsoc["factor"], ".3f"))
 
     # figures
     plot_ocv(args.out / "leaf-ocv.png", ocv, fits, hppc)
@@ -1047,6 +1100,10 @@ def main(argv: list[str] | None = None) -> int:
             "se_hppc_V_K": se_hppc,
         },
         "arrhenius": arr,
+        "resistance_soc": {
+            "profiles": {str(k): [v[0].tolist(), v[1].tolist()] for k, v in profiles.items()},
+            "preset": {k: v.tolist() for k, v in rsoc.items()},
+        },
         "capacity": caps,
         "pack_resistance_ohm": r_pack,
     }
