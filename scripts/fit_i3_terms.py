@@ -10,6 +10,11 @@ Reads the TU Munich trips in place (``evtherm.io.load_bmw_i3_tum``, averaged to 
    1 s samples whose current changes by more than ``STEP_A``, ``R = -dV/dI`` (least squares
    through the origin per trip); then ``ln R = ln R_ref + E_a/R_g (1/T - 1/T_ref)`` over the
    trips' mean pack temperatures (summer 17-31 C, winter 5-20 C);
+   **R(T, SOC)**: the same steps, each at its logged pack temperature and SOC, fitted jointly
+   by ``dV = -R_ref exp(E_a/R_g x) f(SOC) dI`` with ``f`` linear between ``SOC_KNOTS_PCT``
+   (1 at ``SOC_REF_PCT``); the SOC factor is kept only if the data support it
+   (:func:`soc_evidence`: intervals from a bootstrap over trips, the profile from the
+   variation within trips alone, the steps of the validation trips);
 2. **U_oc(SOC)**: ``U_oc = V + R(T) i`` on every sample, fitted by ``evtherm.battery.fit_table``
    against the logged SOC;
 3. **losses**: the measured terminal power minus the logged heater and A/C power against the
@@ -63,6 +68,11 @@ LOSS_LO = (0.0, 0.0, 0.0, 0.0, 0.1, 1100.0)
 LOSS_HI = (3000.0, 0.5, 20.0, 0.03, 0.6, 2000.0)
 LOSS_SCALE = (100.0, 0.05, 1.0, 0.002, 0.05, 50.0)
 ENERGY_WEIGHT = 30.0
+#: Points of the resistance-SOC factor fitted jointly with the Arrhenius law (the steps span
+#: 30.6-88.0 % SOC), and the point where it is 1
+SOC_KNOTS_PCT = (35.0, 50.0, 65.0, 80.0, 88.0)
+SOC_REF_PCT = 80.0
+BOOTSTRAP_REPLICATES = 200
 #: Targets of issue 11
 SUMMER_MEDIAN_PCT, SUMMER_WORST_PCT, SUMMER_SOC_PTS, WINTER_MEDIAN_PCT = 3.0, 8.0, 1.5, 5.0
 
@@ -122,6 +132,106 @@ def arrhenius(temps_C: np.ndarray, r_ohm: np.ndarray, weights: np.ndarray) -> di
         "E_a_se_J_mol": float(math.sqrt(cov[1, 1]) * GAS_CONSTANT),
         "R_ref_se_rel": float(math.sqrt(cov[0, 0])),
     }
+
+
+def step_rows(trips: dict, names: list[str]) -> np.ndarray:
+    """Every 1 s current step above ``STEP_A`` of the trips: columns trip index, dI [A],
+    dV [V], pack temperature [C] and SOC [%] at the step's first sample."""
+    rows = []
+    for k, n in enumerate(names):
+        tr = trips[n]
+        d_i, d_v = np.diff(tr["I"]), np.diff(tr["U"])
+        sel = np.abs(d_i) > STEP_A
+        rows.append(
+            np.column_stack([np.full(sel.sum(), k), d_i[sel], d_v[sel], tr["T"][:-1][sel],
+                             tr["soc"][:-1][sel]])
+        )  # fmt: skip
+    return np.vstack(rows)
+
+
+def _joint_unpack(p: np.ndarray, with_soc: bool, n_trips: int):
+    knots = len(SOC_KNOTS_PCT)
+    ref = SOC_KNOTS_PCT.index(SOC_REF_PCT)
+    levels = np.insert(p[2 : 1 + knots], ref, 1.0) if with_soc else np.ones(knots)
+    offsets = p[1 + knots if with_soc else 2 :]
+    trip = np.concatenate([[0.0], offsets]) if n_trips else None
+    return p[0], p[1], levels, trip
+
+
+def joint_resistance(rows: np.ndarray, p: np.ndarray, with_soc: bool, n_trips: int = 0):
+    """``R_ref exp(b x) f(SOC)`` [ohm] of each step (``b = E_a/R_g``), with a free offset of
+    ``ln R`` per trip when ``n_trips`` (the first trip's is 0)."""
+    ln_r, b, levels, trip = _joint_unpack(p, with_soc, n_trips)
+    x = 1.0 / (rows[:, 3] + KELVIN) - 1.0 / (T_REF_C + KELVIN)
+    ln = ln_r + b * x + (trip[rows[:, 0].astype(int)] if trip is not None else 0.0)
+    return np.exp(ln) * np.interp(rows[:, 4], SOC_KNOTS_PCT, levels)
+
+
+def fit_joint(rows: np.ndarray, with_soc: bool, n_trips: int = 0) -> dict:
+    """Least squares of ``dV + R dI`` over the steps (:func:`joint_resistance`)."""
+    p0 = [math.log(0.07), 24000.0 / GAS_CONSTANT]
+    p0 += [1.0] * (len(SOC_KNOTS_PCT) - 1) if with_soc else []
+    p0 += [0.0] * max(n_trips - 1, 0)
+    res = least_squares(
+        lambda p: rows[:, 2] + joint_resistance(rows, p, with_soc, n_trips) * rows[:, 1], p0
+    )
+    ln_r, b, levels, _ = _joint_unpack(res.x, with_soc, n_trips)
+    dof = res.fun.size - res.x.size
+    cov = np.linalg.pinv(res.jac.T @ res.jac) * float(res.fun @ res.fun) / dof
+    return {
+        "p": res.x, "R_ref_ohm": float(math.exp(ln_r)), "E_a_J_mol": float(b * GAS_CONSTANT),
+        "E_a_se_J_mol": float(math.sqrt(cov[1, 1]) * GAS_CONSTANT), "levels": levels,
+        "rss": float(res.fun @ res.fun), "dof": dof, "with_soc": with_soc, "n_trips": n_trips,
+    }  # fmt: skip
+
+
+def soc_evidence(trips: dict, fit_names: list[str], val_names: list[str]) -> dict:
+    """Does the resistance depend on SOC beyond its temperature? Four looks at the steps.
+
+    1. joint fit over the fit trips' steps, with and without the SOC factor (F statistic on the
+       steps, which treats them as independent: an upper bound on the evidence);
+    2. 95 % intervals of the factor from a bootstrap over the fit trips (trips resampled whole:
+       steps of one trip share its unmodelled state);
+    3. the factor from the variation within trips alone (a free ``ln R`` per trip; then the
+       Arrhenius term only sees the 1 C steps of the logged temperature within a trip);
+    4. the steps of the validation trips: rms of ``dV + R dI`` and each trip's ``R``.
+    """
+    rows = step_rows(trips, fit_names)
+    plain, soc = fit_joint(rows, False), fit_joint(rows, True)
+    f_stat = ((plain["rss"] - soc["rss"]) / (plain["dof"] - soc["dof"])) / (soc["rss"] / soc["dof"])
+    rng = np.random.default_rng(11)
+    boot = []
+    index = [rows[rows[:, 0] == k] for k in range(len(fit_names))]
+    for _ in range(BOOTSTRAP_REPLICATES):
+        pick = rng.integers(0, len(fit_names), len(fit_names))
+        sample = np.vstack([np.column_stack([np.full(len(index[k]), j), index[k][:, 1:]])
+                            for j, k in enumerate(pick)])  # fmt: skip
+        boot.append(fit_joint(sample, True)["levels"])
+    within = fit_joint(rows, True, n_trips=len(fit_names))
+    val_rows = step_rows(trips, val_names)
+    out = {"plain": plain, "soc": soc, "within": within, "F": float(f_stat),
+           "interval": np.percentile(np.array(boot), [2.5, 97.5], axis=0)}  # fmt: skip
+    for tag, fit in (("plain", plain), ("soc", soc)):
+        r = joint_resistance(val_rows, fit["p"], fit["with_soc"])
+        out[tag]["val_rms_V"] = float(np.sqrt(np.mean((val_rows[:, 2] + r * val_rows[:, 1]) ** 2)))
+        devs = []
+        for k in range(len(val_names)):
+            sel = val_rows[:, 0] == k
+            if sel.sum() < 5:
+                continue
+            d_i, d_v = val_rows[sel, 1], val_rows[sel, 2]
+            measured = -np.sum(d_v * d_i) / np.sum(d_i**2)
+            devs.append(100.0 * (np.sum(r[sel] * d_i**2) / np.sum(d_i**2) / measured - 1.0))
+        out[tag]["val_trip_dev_pct"] = np.array(devs)
+    lo, hi = out["interval"]
+    resolved = bool(np.any((hi < 1.0) | (lo > 1.0)))
+    # the profile within trips agrees with the joint one where both are resolved
+    agree = bool(np.all(np.abs(within["levels"] - soc["levels"]) <= np.maximum(hi - lo, 1e-9)))
+    better = out["soc"]["val_rms_V"] < out["plain"]["val_rms_V"]
+    out["keep"] = resolved and agree and better
+    out["reasons"] = {"an interval excludes 1": resolved, "within-trip profile agrees": agree,
+                      "validation steps better": better}  # fmt: skip
+    return out
 
 
 def resistance_ohm(temp_C: np.ndarray, r: dict) -> np.ndarray:
@@ -268,6 +378,49 @@ def main(argv: list[str] | None = None) -> int:
         f"{np.median(dev):+.1f} %, worst {max(dev, key=abs):+.1f} %"
     )
 
+    # 1b. R(T, SOC)
+    ev = soc_evidence(trips, fit_names, [n for n in SUMMER_VAL + WINTER_VAL if n in trips])
+    rows = step_rows(trips, fit_names)
+    print(
+        f"== 1b. R(T, SOC): joint fit over the {len(rows)} steps of the fit trips (SOC "
+        f"{rows[:, 4].min():.1f}-{rows[:, 4].max():.1f} %, T {rows[:, 3].min():.0f}-"
+        f"{rows[:, 3].max():.0f} C), factor 1 at {SOC_REF_PCT:g} %"
+    )
+    print("   SOC point [%]             " + "".join(f"{x:>12.0f}" for x in SOC_KNOTS_PCT))
+    lo, hi = ev["interval"]
+    print("   factor, joint fit         " + "".join(f"{x:>12.3f}" for x in ev["soc"]["levels"]))
+    print(
+        "   95 % (bootstrap, trips)   "
+        + "".join(f"{f'{a:.3f}-{b:.3f}':>12}" for a, b in zip(lo, hi, strict=True))
+    )
+    print("   factor, within trips only " + "".join(f"{x:>12.3f}" for x in ev["within"]["levels"]))
+    for tag, title in (("plain", "R(T)     "), ("soc", "R(T, SOC)"), ("within", "within   ")):
+        f_ = ev[tag]
+        line = (
+            f"   {title}: R_ref {1e3 * f_['R_ref_ohm']:.2f} mOhm, E_a "
+            f"{f_['E_a_J_mol'] / 1e3:.1f} +- {f_['E_a_se_J_mol'] / 1e3:.1f} kJ/mol, rms dV fit "
+            f"{math.sqrt(f_['rss'] / len(rows)):.4f} V"
+        )
+        if "val_rms_V" in f_:
+            d = f_["val_trip_dev_pct"]
+            line += (
+                f", validation steps rms {f_['val_rms_V']:.4f} V, per-trip R error median "
+                f"{np.median(d):+.1f} %, median abs {np.median(np.abs(d)):.1f} %, rms "
+                f"{np.sqrt(np.mean(d**2)):.1f} %"
+            )
+        print(line)
+    print(
+        f"   F statistic of the SOC factor over the steps (independent steps assumed): "
+        f"{ev['F']:.1f} on {ev['plain']['dof'] - ev['soc']['dof']} and {ev['soc']['dof']} dof"
+    )
+    print("   " + "; ".join(f"{k}: {v}" for k, v in ev["reasons"].items()))
+    print(f"   -> SOC factor {'kept' if ev['keep'] else 'not kept: R(T) alone'}")
+    soc_table = (
+        {"soc_pct": list(SOC_KNOTS_PCT), "factor": [round(float(x), 3) for x in
+                                                    ev["soc"]["levels"]]}
+        if ev["keep"] else None
+    )  # fmt: skip
+
     # 2. U_oc(SOC)
     soc = np.concatenate([trips[n]["soc"] for n in fit_names])
     u_oc = np.concatenate(
@@ -320,12 +473,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"   summer final SOC worst {soc_worst:.2f} pts (<= 1.5): {soc_worst <= 1.5}")
     print(f"   winter energy median {w_med:.2f} % (<= {WINTER_MEDIAN_PCT:g}): {w_med <= 5.0}")
     if args.write_preset:
-        write_preset(p, se, r, curve, fit_names)
+        write_preset(p, se, r, curve, fit_names, soc_table)
         print(f"== preset written: {PRESET}")
     return 0
 
 
-def write_preset(p, se, r, curve, fit_names) -> None:
+def write_preset(p, se, r, curve, fit_names, soc_table=None) -> None:
     """Write the bmw-i3-60ah preset: these fits, plus the thermal values of the old preset."""
     import tomli_w
 
@@ -418,7 +571,13 @@ def write_preset(p, se, r, curve, fit_names) -> None:
         },
         "thermal": old["thermal"],
         "btms": old.get("btms", {}),
+        "hvac": old.get("hvac", {}),
     }
+    if soc_table is not None:
+        doc["battery"]["resistance_soc_factor"] = {
+            "source": f"{src}: joint fit of R(T, SOC) to the current steps (docs/validation.md)",
+            **soc_table,
+        }
     header = (
         "# BMW i3 (60 Ah cells, 96s1p, about 22 kWh gross) from the TU Munich real-driving data:\n"
         '# Steinstraeter, Buberger, Trifonov, "Battery and Heating Data in Real Driving '
