@@ -1000,7 +1000,8 @@ def main(argv: list[str] | None = None) -> int:
     for temp_C in (10.0, 40.0):
         dev = profiles[temp_C][1] - f25
         print(
-            f"   {temp_C:g} C minus 25 C: " + _fmt_list(dev, "+.3f")
+            f"   {temp_C:g} C minus 25 C: "
+            + _fmt_list(dev, "+.3f")
             + f" (rms {np.sqrt(np.mean(dev**2)):.3f}; one 1 mV step of the logged voltage is "
             f"{1e-3 / 30.0 / r_sum[25.0]['R_10s_ohm']:.3f})"
         )
