@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .battery import arrhenius_factor
+from .battery import arrhenius_factor, soc_resistance_factor
 from .constants import KMH_PER_MPS
 from .params import Params
 from .powertrain import battery_power_W
@@ -40,6 +40,8 @@ MAX_BELOW_AMBIENT_K = 20.0
 MAX_STANDSTILL_OFFSET_K = 5.0
 HOT_C = 60.0
 DRIVE_HORIZON_S = 3600.0
+#: SOC of the steady tables: the open-circuit voltage and the resistance are taken there [%]
+NOMINAL_SOC_PCT = 50.0
 SHORT_TIME_CONSTANT_S = 60.0
 #: A rise beyond this is not a temperature any pack reaches: shown as "runaway".
 MAX_SHOWN_RISE_K = 1000.0
@@ -224,17 +226,19 @@ def steady_state_table(params: Params, speeds_kmh) -> dict[str, np.ndarray]:
 def nominal_voltage(params: Params) -> float:
     """Open-circuit voltage at 50 % SOC: the representative voltage of steady tables."""
     curve = params.battery.curve()
-    return float(np.asarray(curve.open_circuit_V(np.array([50.0])))[0])
+    return float(np.asarray(curve.open_circuit_V(np.array([NOMINAL_SOC_PCT])))[0])
 
 
 def thermal_table(params: Params, current) -> dict[str, np.ndarray]:
     """tau, eta (Eq. 5, 6), equilibrium ``tau/eta`` and time constant ``1/eta`` at currents.
 
     The ohmic resistance is taken at the ambient temperature (its Arrhenius factor, 1 when
-    ``battery.activation_energy_J_mol = 0``).
+    ``battery.activation_energy_J_mol = 0``) and at 50 % SOC, the SOC of :func:`nominal_voltage`
+    (its factor against SOC, 1 without ``battery.resistance_soc_factor``).
     """
     th, b = params.thermal, params.battery
     factor = arrhenius_factor(th.ambient_C, b.activation_energy_J_mol, b.reference_temperature_C)
+    factor = factor * soc_resistance_factor(NOMINAL_SOC_PCT, *b.resistance_soc())
     tau, eta = heat_coefficients(
         current, th.resistance_ohm * float(factor), th.entropic_V_K, th.conductance_W_K,
         th.ambient_C,

@@ -372,7 +372,7 @@ def _plan(doc, base_dir, source, text, cycles_dir, chunk_size, max_runs) -> Swee
         if key not in OPTIONS and key not in NAMED_AXES and key not in {"draws", "outputs"}:
             if not _is_param_key(key):
                 raise _unknown("sweep", key, known)
-            if key == "battery.voltage_curve":
+            if key in ("battery.voltage_curve", "battery.resistance_soc_factor"):
                 raise InputError(f"sweep.{key}: a table, not a number; it cannot be an axis")
 
     options = _options(table)
