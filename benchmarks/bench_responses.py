@@ -6,9 +6,10 @@ same runs with every term off (the paper's model) in the same process, and the b
 against ``numpy.exp`` over an array of the same size (the machine's own yardstick).
 
 "Every term on": Arrhenius resistance (30 kJ/mol), U_oc(T) from the entropic coefficient,
-cut-off voltage, charge and discharge power limits, powertrain losses, a 12 V accessory load
-and the air density from the ambient temperature; the drives are UDDS at -5 C, so the limits
-and the temperature factors are active, not just present.
+cut-off voltage, charge and discharge power limits, powertrain losses, a 12 V accessory load,
+the air density from the ambient temperature and the preset's resistance-SOC table (also
+timed without it: the cost of the table's 12 fixed points); the drives are UDDS at -5 C, so
+the limits and the temperature factors are active, not just present.
 
 Run: ``PYTHONPATH=src python benchmarks/bench_responses.py [--smoke] [--runs N]``.
 """
@@ -64,7 +65,8 @@ def main() -> int:
     # the default preset has the responses on: "off" switches each of them off explicitly
     variants = {
         "every term off": base.with_values(RESPONSES_OFF),
-        "every term on": base.with_values(ALL_ON),
+        "on, no R(SOC)": base.with_values({**ALL_ON, "battery.resistance_soc_factor": None}),
+        "every term on": base.with_values(ALL_ON),  # with the preset's resistance-SOC table
     }
     drives = pack_drives([udds])
     n_steps = runs * len(udds)
@@ -89,6 +91,9 @@ def main() -> int:
             f"  {label:15s}: {fmt_time(seconds)}, {rates[label] / 1e6:.1f} M vehicle-steps/s, "
             f"numpy.exp/batch = {exp_rate / rates[label]:.2f}x"
         )
+    print(
+        f"  R(SOC) table on/off throughput: {rates['every term on'] / rates['on, no R(SOC)']:.2f}"
+    )
     on_rate = rates["every term on"]
     print(
         f"  on/off throughput: {on_rate / rates['every term off']:.2f}; target >= 100 M/s: "
@@ -102,6 +107,7 @@ def main() -> int:
             lambda p=params: simulate(udds, p, ambient_C=-5.0).summary, max(repeats, 5) * 20
         )
         print(f"  {label:15s}: {times[label] * 1e6:.1f} us")
+    print(f"  R(SOC) table on/off time: {times['every term on'] / times['on, no R(SOC)']:.2f}")
     on = times["every term on"]
     print(
         f"  on/off time: {on / times['every term off']:.2f}; target <= 60 us: "

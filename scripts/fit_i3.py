@@ -60,7 +60,7 @@ DYNO_BASE = {
     "powertrain.loss_linear": 0.0, "powertrain.accessory_power_W": 0.0,
     "battery.activation_energy_J_mol": 0.0, "battery.ocv_temperature_shift": 0.0,
     "battery.cutoff_voltage_V": 0.0, "battery.charge_power_limit_W": 0.0,
-    "battery.discharge_power_limit_W": 0.0,
+    "battery.discharge_power_limit_W": 0.0, "battery.resistance_soc_factor": "none",
 }  # fmt: skip
 DYNO_BASE_SETS = [a for k, v in DYNO_BASE.items() for a in ("--set", f"{k}={v}")]
 DESCRIPTION = (

@@ -31,6 +31,7 @@ PAPER_TERMS = {
     "powertrain.accessory_power_W": 0.0,
     "battery.activation_energy_J_mol": 0.0,
     "battery.ocv_temperature_shift": 0.0,
+    "battery.resistance_soc_factor": None,
     "battery.cutoff_voltage_V": 0.0,
     "battery.charge_power_limit_W": 0.0,
     "battery.discharge_power_limit_W": 0.0,

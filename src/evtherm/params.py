@@ -608,6 +608,8 @@ def split_key(key: str) -> tuple[str, str]:
 
 def _coerce(key: str, value: Any) -> Any:
     if key in _TABLE_KEYS:
+        if isinstance(value, str) and value.strip().lower() in {"none", "null", ""}:
+            return None  # --set battery.resistance_soc_factor=none: no table
         if value is not None and not isinstance(value, dict):
             raise ParameterError(f"{key}: expected a table, got {_show(value)}")
         return value
