@@ -49,6 +49,16 @@ FIRST_BATCH = """
 from evtherm import simulate_batch
 simulate_batch(["udds"], ["nissan-leaf-2013"]).summary
 """
+# the compiled kernels themselves, which the default calls above reach only after their first
+# 20,000 plain steps (engine.compile.AUTO_PLAIN_MAX_STEPS): what a long first run costs
+FIRST_SIMULATE_COMPILED = """
+from evtherm import simulate
+simulate("udds", jit=True).summary
+"""
+FIRST_BATCH_COMPILED = """
+from evtherm import simulate_batch
+simulate_batch(["udds"], ["nissan-leaf-2013"] * 64, jit=True).summary
+"""
 
 
 def _env(extra: dict | None = None) -> dict:
@@ -157,11 +167,20 @@ def main() -> int:
     wall, cpu = medians(cli, fresh_repeats, fresh_cache=True, warmup=0)
     line("  evtherm simulate --cycle udds (first run)", wall, cpu, base, "(target <= 3 s)")
     wall, cpu = medians([PYTHON, "-c", FIRST_SIMULATE], fresh_repeats, fresh_cache=True, warmup=0)
-    line("  simulate() from Python (first, compiles)", wall, cpu, base, "(target <= 3 s)")
+    line("  simulate() from Python (first, default jit)", wall, cpu, base, "(target <= 3 s)")
     wall, cpu = medians([PYTHON, "-c", FIRST_BATCH], fresh_repeats, fresh_cache=True, warmup=0)
-    line("  simulate_batch() (first, compiles)", wall, cpu, base, "(target <= 5 s)")
+    line("  simulate_batch() (first, default jit)", wall, cpu, base, "(target <= 5 s)")
+    print("  fresh environment, the compiled kernels (a first run past the plain budget):")
+    wall, cpu = medians(
+        [PYTHON, "-c", FIRST_SIMULATE_COMPILED], fresh_repeats, fresh_cache=True, warmup=0
+    )
+    line("  simulate(jit=True) (compiles the loop)", wall, cpu, base)
+    wall, cpu = medians(
+        [PYTHON, "-c", FIRST_BATCH_COMPILED], fresh_repeats, fresh_cache=True, warmup=0
+    )
+    line("  simulate_batch(64 runs, jit=True) (lanes)", wall, cpu, base)
     if not smoke:
-        wall, notice = compile_notice(FIRST_BATCH)
+        wall, notice = compile_notice(FIRST_BATCH_COMPILED)
         shown = notice.splitlines()[0] if notice else "(nothing printed)"
         print(f"  on a terminal, first simulate_batch ({wall:.1f} s): {shown}")
     return 0

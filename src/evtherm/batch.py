@@ -523,7 +523,7 @@ def _run(
     stop_at_floor: bool | None = None,
     on_infeasible: str = "stop",
     threads: int | None = None,
-    jit: bool = True,
+    jit: bool | str = "auto",
     param_labels: Sequence | None = None,
     param_level: str = "param",
     layout: str = "auto",
@@ -572,6 +572,10 @@ def _run(
     # them (only for the runs that stop early or have a shorter drive), not prefilled
     out = np.empty((n_runs, core.N_OUTPUTS, max_steps) if full else (1, core.N_OUTPUTS, 1))
     raw = np.zeros((n_runs, core.N_SUMMARY))
+    # "auto": a small batch in a process without numba runs as plain Python, one loop per run
+    jit = engine_compile.resolve_jit(jit, n_runs * max_steps)
+    if not jit and layout == "auto":
+        layout = "runs"
     if threads is not None and jit:
         import numba
 
@@ -656,7 +660,7 @@ def simulate_batch(
     stop_at_floor: bool | None = None,
     on_infeasible: str = "stop",
     threads: int | None = None,
-    jit: bool = True,
+    jit: bool | str = "auto",
 ) -> BatchResult:
     """Run every parameter set on every drive (N x M runs) in one parallel compiled loop.
 
@@ -681,8 +685,10 @@ def simulate_batch(
         As in :func:`evtherm.simulation`.
     threads : int, optional
         Number of worker threads (numba); all cores when None.
-    jit : bool
-        Use the compiled kernel (default) or run the same loop as plain Python (slow; tests).
+    jit : bool or "auto"
+        ``True``: the compiled kernels; ``False``: the same loops as plain Python (slow; tests).
+        ``"auto"`` (default): as in :func:`evtherm.simulate`, a small first batch in a process
+        without numba runs plain (one loop per run), anything more compiled.
 
     Returns
     -------

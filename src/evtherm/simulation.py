@@ -111,7 +111,7 @@ def simulate(
     drive_from: str = "speed",
     stop_at_floor: bool | None = None,
     on_infeasible: str = "stop",
-    jit: bool | str = True,
+    jit: bool | str = "auto",
     charge_voltage_max_V: float | None = None,
     soc_target_pct: float | None = None,
     charge_cutoff_current_A: float | None = None,
@@ -143,10 +143,11 @@ def simulate(
         there, or clip the current to the maximum-power point and go on. Either way a warning
         names the time.
     jit : bool or "auto"
-        Use the compiled loop (default) or the same loop as plain Python; ``"auto"``: plain
-        Python for a short drive in a process that has not loaded numba (the command line:
-        importing numba costs more than the run), compiled otherwise
-        (:func:`evtherm.engine.compile.prefer_compiled`).
+        ``True``: the compiled loop; ``False``: the same loop as plain Python. ``"auto"``
+        (default): plain Python for the first steps of a process that has not loaded numba
+        (20,000 in all: importing numba, and in a fresh environment compiling the loop, costs
+        more than they do), compiled from then on (the same results;
+        :func:`evtherm.engine.compile.prefer_compiled`).
     charge_voltage_max_V : float, optional
         Terminal-voltage cap while charging [V]: the constant-voltage phase of a CC-CV charge
         (needs ``battery.resistance_ohm > 0``).

@@ -66,9 +66,12 @@ _state: dict[str, Any] = {}
 #: the outputs named here copied back): NumPy scalars in a Python loop are several times
 #: slower than floats.
 ON_LISTS: dict[str, tuple[str, ...]] = {"run": ("out", "summary", "c")}
-#: With ``jit="auto"``, a run of at most this many steps in a process that has not imported
-#: numba runs as plain Python: importing numba and loading the cached machine code costs about
-#: as much as this many plain steps (measured: benchmarks/bench_start.py, docs/performance.md).
+#: With ``jit="auto"`` (the default of :func:`evtherm.simulate` and
+#: :func:`evtherm.simulate_batch`), a process that has not loaded numba runs its first steps as
+#: plain Python, up to this many in all (the runs of every kernel counted together): importing
+#: numba and loading the cached machine code costs about as much as this many plain steps, and
+#: compiling it in a fresh environment far more (measured: benchmarks/bench_start.py,
+#: docs/performance.md). Past the budget, or for a longer run, the compiled kernel is used.
 AUTO_PLAIN_MAX_STEPS = 20_000
 
 
@@ -104,8 +107,22 @@ def lanes_kernel(version: tuple[bool, bool, bool, bool], jit: bool = True):
 
 
 def prefer_compiled(steps: int) -> bool:
-    """``jit="auto"``: compiled when numba is loaded already or the run is long, else plain."""
-    return "numba" in sys.modules or steps > AUTO_PLAIN_MAX_STEPS
+    """``jit="auto"``: compiled when numba is loaded already or when this run would take the
+    process's plain-Python steps past :data:`AUTO_PLAIN_MAX_STEPS`, else plain."""
+    return "numba" in sys.modules or _state.get("plain_steps", 0) + steps > AUTO_PLAIN_MAX_STEPS
+
+
+def resolve_jit(jit: bool | str, steps: int) -> bool:
+    """``jit`` as a bool: ``"auto"`` decided by :func:`prefer_compiled` for a run (or batch) of
+    ``steps`` steps; a plain choice counts its steps against the process's budget."""
+    if jit == "auto":
+        if prefer_compiled(steps):
+            return True
+        _state["plain_steps"] = _state.get("plain_steps", 0) + int(steps)
+        return False
+    if isinstance(jit, str):
+        raise ValueError(f"jit {jit!r}: expected True, False or 'auto'")
+    return bool(jit)
 
 
 def kernel(name: str, jit: bool | str = True, steps: int = 0):
@@ -114,9 +131,7 @@ def kernel(name: str, jit: bool | str = True, steps: int = 0):
     ``jit="auto"`` chooses by :func:`prefer_compiled` for a run of ``steps`` steps: a short run
     in a fresh process (the command line) does not pay for importing numba.
     """
-    if jit == "auto":
-        jit = prefer_compiled(steps)
-    jit = bool(jit)
+    jit = resolve_jit(jit, steps)
     if name == "lanes":
         raise ValueError("the lock-step kernel has versions: use lanes_kernel(version, jit)")
     hit = _ready.get((name, jit))
