@@ -22,6 +22,8 @@ import numpy as np
 
 from ..errors import DataError, InputError
 from ..params import Params, split_key
+from .cabin import AC_COP as AC_COP_KEY
+from .cabin import CAB_GAIN, CABIN_KEYS, cabin_drives, fit_cabin
 from .data import DriveArrays, drive_arrays
 from .estimates import CORRELATION_WARNING, StageResult
 from .screen import Screening, screen_drive, thermal_pieces
@@ -73,6 +75,7 @@ ZERO_ALLOWED = (
     "powertrain.loss_linear",
     "powertrain.accessory_power_W",
     "powertrain.loss_noload_W",
+    CAB_GAIN,
 )
 #: Weight of each drive's charge (energy) in the vehicle+losses fit.
 ENERGY_WEIGHT = 3.0
@@ -158,7 +161,7 @@ def parse_free(text: str | Sequence[str] | None) -> list[str] | None:
     items = text.split(",") if isinstance(text, str) else list(text)
     keys = [k.strip() for k in items if k.strip()]
     allowed = (set(JOINT_KEYS) | set(KERNEL_KEYS) | set(BATTERY_KEYS) | set(LOSS_KEYS)
-               | set(RESISTANCE_KEYS))  # fmt: skip
+               | set(RESISTANCE_KEYS) | set(CABIN_KEYS))  # fmt: skip
     for k in keys:
         split_key(k)  # unknown key: ParameterError with a suggestion
         if k not in allowed:
@@ -725,6 +728,29 @@ def identify(
                         stage = fit([], current)
                     if stage is not None:
                         apply(stage, with_temp)
+    cabin_free = [k for k in CABIN_KEYS if k in free]
+    if cabin_free:
+        pool = cabin_drives(arrays)
+        if not pool:
+            out.skipped["cabin"] = (
+                "no drive has a cabin_C channel with the ambient and a logged heater or A/C power"
+            )
+        else:
+            say(f"cabin: {', '.join(cabin_free)} from the cabin sensor of {len(pool)} drive(s)")
+            try:
+                stage, current = _prune(
+                    lambda f, p: fit_cabin(pool, p, f, bounds), cabin_free, prune, out, current
+                )
+            except ValueError as exc:
+                out.skipped["cabin"] = str(exc)
+            else:
+                if stage is not None:
+                    apply(stage, [d for d in pool if d.name in stage.info["drives"]])
+                    if AC_COP_KEY in cabin_free and AC_COP_KEY not in stage.names:
+                        out.notes.append(
+                            f"{AC_COP_KEY} kept at {current.get(AC_COP_KEY):g}: no drive draws "
+                            "a mean A/C power of 50 W or more"
+                        )
     if not out.stages:
         have = sorted({c for d in arrays for c in ("force_N", "current_A", "voltage_V",
                        "temperature_C", "soc_pct") if getattr(d, c) is not None})  # fmt: skip
