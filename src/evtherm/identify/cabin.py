@@ -42,11 +42,11 @@ from .estimates import (
 from .stages import (
     DEFAULT_BOUNDS,
     LOG_FLOOR,
-    _per_drive,
     bounds_for,
     fit_coordinates,
     from_fit_coordinates,
     held_at_bounds,
+    per_drive_metrics,
 )
 
 CAB_C = "hvac.cabin_heat_capacity_J_K"
@@ -205,7 +205,7 @@ def fit_cabin(
     measured = np.concatenate([p["cabin"][1:][p["observed"][1:]] for p in pieces])
     model = measured + res.fun
     metrics = channel_metrics(measured, model) | {"channel": "cabin_C", "unit": "C"}
-    metrics["per_drive"] = _per_drive(segments, used, measured, model)
+    metrics["per_drive"] = per_drive_metrics(segments, used, measured, model)
     metrics.update({k: info[k] for k in ("autocorrelation_factor", "condition")})
     metrics["bin_s"] = every_s
     fixed = {k: base[k] for k in CABIN_KEYS if k not in free}

@@ -241,7 +241,9 @@ def _series(drives, segments, measured, model) -> dict:
             "drives": [d.name for d in drives]}  # fmt: skip
 
 
-def _per_drive(segments: list[slice], drives: Sequence[DriveArrays], measured, model) -> dict:
+def per_drive_metrics(
+    segments: list[slice], drives: Sequence[DriveArrays], measured, model
+) -> dict:
     return {
         d.name: channel_metrics(measured[s], model[s])
         for d, s in zip(drives, segments, strict=True)
@@ -396,7 +398,7 @@ def fit_force(
     )
     model = force + resid
     metrics = channel_metrics(force, model) | {"channel": "force_N", "unit": "N"}
-    metrics["per_drive"] = _per_drive(segments, drives, force, model)
+    metrics["per_drive"] = per_drive_metrics(segments, drives, force, model)
     metrics.update({k: info[k] for k in ("autocorrelation_factor", "condition") if k in info})
     return StageResult(
         "force", values, stderr, interval, corr, free, fixed, metrics, warns,
@@ -517,7 +519,7 @@ def fit_current(
     )
     model = current + resid
     metrics = channel_metrics(current, model) | {"channel": "current_A", "unit": "A"}
-    metrics["per_drive"] = _per_drive(segments, drives, current, model)
+    metrics["per_drive"] = per_drive_metrics(segments, drives, current, model)
     metrics.update({k: info[k] for k in ("autocorrelation_factor", "condition") if k in info})
     return StageResult(
         "current", values, stderr, interval, corr, free, fixed, metrics, warns,
@@ -662,7 +664,7 @@ def fit_vehicle_current(
     values = from_fit_coordinates(res.x, is_log)
     model_i = current + resid
     metrics = channel_metrics(current, model_i) | {"channel": "current_A", "unit": "A"}
-    metrics["per_drive"] = _per_drive(segments, drives, current, model_i)
+    metrics["per_drive"] = per_drive_metrics(segments, drives, current, model_i)
     metrics.update({k: info[k] for k in ("autocorrelation_factor", "condition")})
     fixed = {k: base[k] for k in JOINT_KEYS if k not in free}
     return StageResult(
@@ -841,7 +843,7 @@ def fit_thermal_linear(
         temp_all = np.concatenate(temps)
         model_T = temp_all + (A_full @ theta - y_full) / c_therm
         metrics = channel_metrics(temp_all, model_T) | {"channel": "temperature_C", "unit": "C"}
-        metrics["per_drive"] = _per_drive(segments, drives, temp_all, model_T)
+        metrics["per_drive"] = per_drive_metrics(segments, drives, temp_all, model_T)
     metrics.update({k: info[k] for k in ("autocorrelation_factor", "condition") if k in info})
     extra = {"method": method}
     if method == "integral":
@@ -965,7 +967,7 @@ def fit_battery(
         interval[CAPACITY] = _log_interval(cap, se)
         names.append(CAPACITY)
         metrics = channel_metrics(y, y + resid) | {"channel": "soc_pct", "unit": "%"}
-        metrics["per_drive"] = _per_drive(segments, drives, y, y + resid)
+        metrics["per_drive"] = per_drive_metrics(segments, drives, y, y + resid)
         metrics["autocorrelation_factor"] = info["autocorrelation_factor"]
         series = _series(drives, segments, y, y + resid)
     if VOLTAGE in free:
@@ -1281,7 +1283,7 @@ def fit_vehicle_losses(
     model_i = model(res.x)[-1]
     current, segments = current_all, segments_all
     metrics = channel_metrics(current, model_i) | {"channel": "current_A", "unit": "A"}
-    metrics["per_drive"] = _per_drive(segments, drives, current, model_i)
+    metrics["per_drive"] = per_drive_metrics(segments, drives, current, model_i)
     metrics.update({k: info[k] for k in ("autocorrelation_factor", "condition")})
     metrics["observed_samples"] = int(obs.size)
     fixed = {k: base[k] for k in allowed if k not in free}
