@@ -199,6 +199,7 @@ def test_3_euler_blowing_up_ends_with_numerical_failure():
 
 def test_3_euler_blowing_up_on_the_command_line_exits_3(tmp_path, monkeypatch, capsys):
     paper = [a for k in PAPER_OFF for a in ("--set", f"{k}=0")]  # the paper's model: no R(T)
+    paper += ["--set", "battery.resistance_soc_factor=none"]  # nor R(SOC)
     code, _, err = cli(tmp_path, monkeypatch, capsys, "simulate", "--no-figures", "--integrator",
                        "euler", "--set", "thermal.heat_capacity_J_K=1", *paper,
                        "--out", "r")  # fmt: skip
