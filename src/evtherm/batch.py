@@ -573,8 +573,10 @@ def _run(
     out = np.empty((n_runs, core.N_OUTPUTS, max_steps) if full else (1, core.N_OUTPUTS, 1))
     raw = np.zeros((n_runs, core.N_SUMMARY))
     # "auto": a small batch in a process without numba runs as plain Python, one loop per run
+    plain_auto = jit == "auto"
     jit = engine_compile.resolve_jit(jit, n_runs * max_steps)
-    if not jit and layout == "auto":
+    plain_auto = plain_auto and not jit
+    if plain_auto and layout == "auto":
         layout = "runs"
     if threads is not None and jit:
         import numba
@@ -618,7 +620,10 @@ def _run(
             kernel = engine_compile.lanes_kernel(version, jit)
             kernel(block_runs[chosen], block_drive[chosen], *arrays)
     elif layout == "runs":
-        engine_compile.kernel("runs", jit)(*arrays)
+        runs = engine_compile.kernel("runs", jit)
+        if plain_auto:
+            runs = engine_compile.with_fallback("runs", runs)
+        runs(*arrays)
     else:
         raise InputError(f"layout {layout!r}: expected 'auto', 'lanes' or 'runs'")
     names = [c.name for c in drives.cycles]

@@ -299,7 +299,10 @@ def simulate(
             "--hvac model leaves the logged channel out"
         )
     if frame is None:
-        _limit_warnings(time_s[:rows], out[L.O_LIMIT], out[L.O_SOC], summary_vector, warnings)
+        _limit_warnings(
+            time_s[:rows], out[L.O_LIMIT], out[L.O_SOC], summary_vector, warnings,
+            from_summary=True,
+        )  # fmt: skip
     else:
         limit = np.where(frame["trace_miss"] != 0, L.LIMIT_TRACE_MISS, L.LIMIT_NONE)
         limit = np.where(frame["regen_limited"] != 0, L.LIMIT_REGEN, limit)
@@ -452,34 +455,47 @@ def _flagged_time_s(t: np.ndarray, flags: np.ndarray) -> float:
 def _spans(t: np.ndarray, flags: np.ndarray, limit: int = 3) -> str:
     """``"t = a-b s, c-d s, ..."``: the first ``limit`` time spans of consecutive flagged rows."""
     idx = np.flatnonzero(flags)
-    starts = idx[np.r_[True, np.diff(idx) > 1]]
-    ends = idx[np.r_[np.diff(idx) > 1, True]]
-    shown = [f"{t[a]:.0f}-{t[b]:.0f} s" for a, b in zip(starts[:limit], ends[:limit], strict=True)]
+    gap = np.diff(idx) > 1
+    starts = idx[np.r_[True, gap]]
+    ends = idx[np.r_[gap, True]]
+    # Python floats: formatting a NumPy scalar costs several microseconds
+    first = t[starts[:limit]].tolist()
+    last = t[ends[:limit]].tolist()
+    shown = [f"{a:.0f}-{b:.0f} s" for a, b in zip(first, last, strict=True)]
     more = f" and {starts.size - limit} more" if starts.size > limit else ""
     return "t = " + ", ".join(shown) + more
 
 
-def _limit_warnings(t, limit, soc, sv, warnings: list[str]) -> None:
+def _limit_warnings(t, limit, soc, sv, warnings: list[str], from_summary: bool = False) -> None:
     """Say where the BMS limits acted and where the SOC left 0-100 %: never silently.
 
-    ``limit`` is the loop's limit output per row (``LIMIT_*``), ``soc`` its SOC [%]."""
+    ``limit`` is the loop's limit output per row (``LIMIT_*``), ``soc`` its SOC [%]. With
+    ``from_summary`` the flagged seconds are the loop's own sums (``S_TRACE_MISS_S``,
+    ``S_REGEN_LIMITED_S``: the same sums over the same rows), else they are summed here."""
     t = np.asarray(t)
     limit = np.asarray(limit)
-    if limit.size and limit.max() > L.LIMIT_NONE:
+    if from_summary and sv[L.S_TRACE_MISS_S] == 0.0 and sv[L.S_REGEN_LIMITED_S] == 0.0:
+        # no flagged row held for any time: only the last row (held over nothing) may be one
+        flagged = bool(limit.size) and limit[-1] > L.LIMIT_NONE
+    else:
+        flagged = bool(limit.size) and limit.max() > L.LIMIT_NONE
+    if flagged:
         miss = limit == L.LIMIT_TRACE_MISS
         if miss.any():
+            seconds = sv[L.S_TRACE_MISS_S] if from_summary else _flagged_time_s(t, miss)
             warnings.append(
                 f"the car cannot follow the speed trace: the power demand exceeds the BMS "
                 f"discharge limit (battery.discharge_power_limit_W, derated by SOC and "
-                f"temperature) for {_flagged_time_s(t, miss):.0f} s ({_spans(t, miss)}); the "
+                f"temperature) for {seconds:.0f} s ({_spans(t, miss)}); the "
                 "trace is kept as given and the pack delivers only the limit there"
             )
         regen = limit == L.LIMIT_REGEN
         if regen.any():
+            seconds = sv[L.S_REGEN_LIMITED_S] if from_summary else _flagged_time_s(t, regen)
             warnings.append(
                 f"regeneration limited by the BMS charge limit (battery.charge_power_limit_W, "
                 f"tapered to 0 at full and derated cold) for "
-                f"{_flagged_time_s(t, regen):.0f} s ({_spans(t, regen)}); the "
+                f"{seconds:.0f} s ({_spans(t, regen)}); the "
                 "friction brakes take the rest"
             )
     if sv[L.S_SOC_MAX] > 100.0:

@@ -131,9 +131,12 @@ def kernel(name: str, jit: bool | str = True, steps: int = 0):
     ``jit="auto"`` chooses by :func:`prefer_compiled` for a run of ``steps`` steps: a short run
     in a fresh process (the command line) does not pay for importing numba.
     """
+    auto = jit == "auto"
     jit = resolve_jit(jit, steps)
     if name == "lanes":
         raise ValueError("the lock-step kernel has versions: use lanes_kernel(version, jit)")
+    if auto and not jit:
+        return with_fallback(name, kernel(name, False))
     hit = _ready.get((name, jit))
     if hit is not None:
         return hit
@@ -154,6 +157,29 @@ def kernel(name: str, jit: bool | str = True, steps: int = 0):
             compiled = _jit(getattr(module, function), namespace, parallel)
             _kernels[name] = compiled
     return _FirstCall(name, compiled)
+
+
+def with_fallback(name: str, plain):
+    """``plain`` (kernel ``name`` as plain Python), rerun compiled where Python's floats raise.
+
+    The compiled kernels follow IEEE arithmetic (a division by zero gives inf, an overflow
+    inf); plain Python raises ``ZeroDivisionError``, ``OverflowError`` or a math domain error,
+    and NumPy scalars warn. A run that gets there (an unstable Euler step, a runaway
+    temperature) is then the compiled kernel's, which the guards at the end of the run judge as
+    usual; the kernel writes every output anew. ``jit="auto"`` runs its plain choice so."""
+
+    def run(*args):
+        import numpy as np
+
+        try:
+            with np.errstate(all="ignore"):
+                return plain(*args)
+        except (ArithmeticError, ValueError):
+            if _numba() is None:
+                raise
+            return kernel(name, True)(*args)
+
+    return run
 
 
 def compiled_step(name: str):
