@@ -85,7 +85,49 @@ def test_leaf_values_come_from_the_file_and_say_so():
         assert source.startswith(("FASTSim file:", "default:")), (key, source)
     assert params.sources["battery.voltage_V"].startswith("default:")
     assert "LumpedCabin" in params.sources["fastsim.cabin"]
-    assert "not modelled" in params.sources["fastsim.cabin"]
+    assert "mapped to [hvac]" in params.sources["fastsim.cabin"]
+
+
+def test_leaf_cabin_and_hvac_are_the_files_in_closed_form():
+    """The lumped cabin and its HVAC of FASTSim's 2016 Leaf, each value from the file's own
+    numbers: the standstill conductance of a flat plate of L x W behind two films in series,
+    the proportional gain as C/tau, FASTSim's Carnot fraction at 35 C for the A/C."""
+    doc = _leaf_doc()
+    cab = doc["cabin"]["LumpedCabin"]
+    hv = doc["hvac"]["LumpedCabin"]
+    h = load_params(str(LEAF)).hvac
+    assert h.enabled == 1.0
+    assert h.cabin_heat_capacity_J_K == cab["heat_capacitance_joules_per_kelvin"]
+    area = cab["length_meters"] * cab["width_meters"]
+    films = (1 / cab["cab_htc_to_amb_stop_watts_per_square_meter_kelvin"]
+             + 1 / cab["cab_shell_htc_to_amb_watts_per_square_meter_kelvin"])  # fmt: skip
+    assert h.cabin_conductance_W_K == pytest.approx(area / films, rel=1e-12)
+    assert h.setpoint_C == pytest.approx(hv["te_set_kelvin"] - 273.15, abs=1e-12)
+    assert h.control_time_constant_s == pytest.approx(
+        cab["heat_capacitance_joules_per_kelvin"] / hv["p_watts_per_kelvin"], rel=1e-12
+    )
+    assert hv["heat_source"] == "ResistanceHeater"
+    assert (h.heater_cop_at_0C, h.heater_cop_per_K) == (1.0, 0.0)
+    assert h.heater_max_W == min(hv["pwr_thrml_max_watts"], hv["pwr_aux_for_hvac_max_watts"])
+    cop_35 = hv["frac_of_ideal_cop"] * (hv["te_set_kelvin"]) / (308.15 - hv["te_set_kelvin"])
+    assert h.ac_cop_at_25C == pytest.approx(cop_35, rel=1e-12)
+    assert h.ac_cop_per_K == 0.0
+    assert h.ac_max_W == min(hv["pwr_thrml_max_watts"], hv["pwr_aux_for_hvac_max_watts"] * cop_35)
+
+
+def test_a_heat_pump_cabin_gets_a_cop_line_that_stays_positive():
+    """The Model 3 file's heat pump: the COP line through FASTSim's Carnot fraction at -20 and
+    0 C, positive over evtherm's whole clamped ambient range."""
+    path = require(VEHICLES / "2022 Tesla Model 3 RWD thrml.yaml")
+    doc = yaml.safe_load(path.read_text())
+    hv = doc["hvac"]["LumpedCabinAndRES"]
+    assert hv["cabin_heat_source"] == "HeatPump"
+    h = load_params(str(path)).hvac
+    frac, cabin_K = hv["frac_of_ideal_cop"], hv["te_set_cab_kelvin"]
+    for ambient in (-20.0, 0.0):
+        carnot = frac * cabin_K / (cabin_K - 273.15 - ambient)
+        assert h.heater_cop_at_0C + h.heater_cop_per_K * ambient == pytest.approx(carnot, rel=1e-12)
+    assert h.heater_cop_at_0C - 40.0 * h.heater_cop_per_K > 0.0
 
 
 def test_constant_motor_efficiency_gives_the_closed_form_loss():

@@ -15,8 +15,13 @@ it came from, and every value the file does not have comes from a named default
 * battery: the energy capacity (with a named nominal voltage, as FASTSim's battery has none)
   and its SOC window; its efficiency as an equivalent pack resistance;
 * the battery's lumped thermal block (heat capacitance, conductance to ambient);
-* the cabin and HVAC blocks are recorded in the sources (``fastsim.cabin``, ``fastsim.hvac``)
-  but not modelled.
+* the lumped cabin and its HVAC (``LumpedCabin`` with ``LumpedCabin`` or ``LumpedCabinAndRES``
+  HVAC) as the ``[hvac]`` group (:func:`map_cabin`): capacity, standstill conductance, set
+  point, the proportional gain as the controller's time constant, heater and A/C limits, a
+  resistance heater (COP 1) or the heat pump's and the A/C's COP from FASTSim's fraction of the
+  Carnot COP; what evtherm's cabin does not have (the speed-dependent film coefficient, the
+  integral and derivative gains, the deadband, the pack's own HVAC loop) is named in the
+  sources (``fastsim.cabin``, ``fastsim.hvac``).
 """
 
 from __future__ import annotations
@@ -230,10 +235,12 @@ def fastsim_document(
         put("thermal.heat_capacity_J_K", HEAT_CAPACITY_J_K_PER_KWH * kwh, scaled)
         put("thermal.conductance_W_K", CONDUCTANCE_W_K_PER_KWH * kwh, scaled)
 
+    mapped = map_cabin(doc, put)
     for block in ("cabin", "hvac"):
         content = doc.get(block)
         if isinstance(content, dict) and content:
-            sources[f"fastsim.{block}"] = "FASTSim file: " + _describe(content) + " (not modelled)"
+            what = mapped.get(block, "not modelled")
+            sources[f"fastsim.{block}"] = f"FASTSim file: {_describe(content)} ({what})"
 
     if groups is not None:
         _name_the_other_defaults(put, values, groups)
@@ -249,6 +256,141 @@ def fastsim_document(
         document.setdefault(group, {})[field_name] = {"value": value, "source": sources[key]}
     notes = {k: v for k, v in sources.items() if k not in values}
     return document, notes
+
+
+#: Ambient at which FASTSim's A/C COP is read for evtherm's constant A/C COP [C]: the EPA
+#: SC03 (hot) test's 35 C.
+AC_COP_AMBIENT_C = 35.0
+#: Ambients through which a heat pump's COP line is drawn [C]: the cold range, where the heater
+#: matters (FASTSim's COP is a Carnot fraction, a hyperbola in the ambient; a line through its
+#: values at -20 and 0 C stays positive down to -40 C, where evtherm clamps the ambient).
+HEAT_PUMP_AMBIENTS_C = (-20.0, 0.0)
+#: FASTSim's least temperature difference in its Carnot COP [K] (its divide-by-zero guard).
+FASTSIM_MIN_LIFT_K = 5.0
+
+
+def fastsim_cop(frac_of_ideal: float, cabin_C: float, ambient_C: float) -> float:
+    """FASTSim 3's HVAC COP, ``frac * T_cab/|T_cab - T_amb|`` [-] with the lift at least
+    :data:`FASTSIM_MIN_LIFT_K`: the Carnot COP ``T_hot/(T_hot - T_cold)`` of heating and
+    ``T_cold/(T_hot - T_cold)`` of cooling both have the cabin's temperature on top."""
+    lift = max(abs(cabin_C - ambient_C), FASTSIM_MIN_LIFT_K)
+    return frac_of_ideal * (cabin_C + 273.15) / lift
+
+
+def map_cabin(doc: Any, put) -> dict[str, str]:
+    """The FASTSim file's lumped cabin and HVAC as evtherm's ``[hvac]`` values (``put(key,
+    value, source)``); returns what was mapped of each block, for its source line.
+
+    - ``hvac.cabin_heat_capacity_J_K``: ``heat_capacitance_joules_per_kelvin``;
+    - ``hvac.cabin_conductance_W_K``: FASTSim's standstill conductance
+      ``L W / (1/h_stop + 1/h_shell)`` (moving, FASTSim adds a flat-plate film coefficient that
+      depends on speed; evtherm's conductance is constant);
+    - ``hvac.setpoint_C``: the set point; ``hvac.enabled``: 1 when the file sets one;
+    - ``hvac.control_time_constant_s``: ``C_cab / p`` (the proportional gain ``p`` [W/K] as the
+      controller's ``C_cab/tau``; the integral and derivative gains and the deadband are not
+      modelled);
+    - heater and A/C limits: ``pwr_thrml_max_watts`` and the HVAC's electrical maximum times
+      the COP;
+    - COPs: a resistance heater 1; a heat pump's line through FASTSim's COP at
+      :data:`HEAT_PUMP_AMBIENTS_C`; the A/C's FASTSim COP at :data:`AC_COP_AMBIENT_C`, as a
+      constant (a line through the hyperbola would turn negative below evtherm's 60 C clamp).
+    """
+    cabin = _table(_table(doc.get("cabin")).get("LumpedCabin"))
+    hvac_block = _table(doc.get("hvac"))
+    kind = next(iter(hvac_block), None)
+    hvac = _table(hvac_block.get(kind)) if kind in ("LumpedCabin", "LumpedCabinAndRES") else {}
+    done: dict[str, str] = {}
+    if not cabin:
+        return done
+    c_cab = cabin.get("heat_capacitance_joules_per_kelvin")
+    shell = cabin.get("cab_shell_htc_to_amb_watts_per_square_meter_kelvin")
+    stop = cabin.get("cab_htc_to_amb_stop_watts_per_square_meter_kelvin")
+    length, width = cabin.get("length_meters"), cabin.get("width_meters")
+    if not all(_is_number(x) and x > 0 for x in (c_cab, shell, stop, length, width)):
+        return done
+    where = "cabin.LumpedCabin"
+    put("hvac.cabin_heat_capacity_J_K", c_cab, _from(f"{where}.heat_capacitance_joules_per_kelvin"))
+    area = float(length) * float(width)
+    put(
+        "hvac.cabin_conductance_W_K",
+        area / (1.0 / float(stop) + 1.0 / float(shell)),
+        _from(
+            f"{where}: length x width / (1/cab_htc_to_amb_stop + 1/cab_shell_htc_to_amb), "
+            "FASTSim's standstill conductance (moving it adds a speed-dependent film "
+            "coefficient, not modelled)"
+        ),
+    )
+    for key, why in (
+        ("hvac.solar_gain_W", "FASTSim's lumped cabin has no solar load"),
+        ("hvac.internal_gain_W", "FASTSim's lumped cabin has no internal gain"),
+        ("hvac.heater_to_pack_fraction", "FASTSim's cabin heater does not heat the pack"),
+    ):
+        put(key, 0.0, f"default: 0 ({why})")
+    done["cabin"] = "mapped to [hvac]: capacity, standstill conductance"
+    suffix = "_cab" if kind == "LumpedCabinAndRES" else ""
+    te_set = hvac.get(f"te_set{suffix}_kelvin")
+    frac = hvac.get("frac_of_ideal_cop")
+    gain = hvac.get("p_cabin_watts_per_kelvin" if suffix else "p_watts_per_kelvin")
+    thermal_max = hvac.get("pwr_thrml_max_watts")
+    elec_max = hvac.get(f"pwr_aux_for_hvac{suffix}_max_watts")
+    source = hvac.get("cabin_heat_source" if suffix else "heat_source")
+    numbers = (te_set, frac, gain, thermal_max, elec_max)
+    if not hvac or not all(_is_number(x) and x > 0 for x in numbers):
+        put("hvac.enabled", 0.0, "default: off (the FASTSim file has no cabin HVAC evtherm reads)")
+        return done
+    if source not in ("ResistanceHeater", "HeatPump"):
+        put("hvac.enabled", 0.0, f"default: off (FASTSim heat source {source!r} not modelled)")
+        return done
+    at = f"hvac.{kind}"
+    setpoint = float(te_set) - 273.15
+    put("hvac.enabled", 1.0, _from(f"{at}.te_set{suffix}_kelvin (a set point: HVAC on)"))
+    put("hvac.setpoint_C", setpoint, _from(f"{at}.te_set{suffix}_kelvin - 273.15"))
+    put(
+        "hvac.control_time_constant_s",
+        float(c_cab) / float(gain),
+        _from(
+            f"{where}.heat_capacitance / {at}.p{'_cabin' if suffix else ''}_watts_per_kelvin "
+            "(the proportional gain; the integral and derivative gains and the deadband are "
+            "not modelled)"
+        ),
+    )
+    frac = float(frac)
+    if source == "ResistanceHeater":
+        heat_cop, heat_slope = 1.0, 0.0
+        heat_why = "a resistance heater: COP 1"
+    else:
+        (t1, t2) = HEAT_PUMP_AMBIENTS_C
+        c1, c2 = (fastsim_cop(frac, setpoint, t) for t in (t1, t2))
+        heat_slope = (c2 - c1) / (t2 - t1)
+        heat_cop = c2 - heat_slope * t2
+        heat_why = (
+            f"a heat pump: the line through FASTSim's COP frac_of_ideal_cop x T_cab/(T_cab - "
+            f"T_amb) at {t1:g} and {t2:g} C ({c1:.3g}, {c2:.3g}; frac {frac:g})"
+        )
+    put("hvac.heater_cop_at_0C", heat_cop, _from(f"{at}: {heat_why}"))
+    put("hvac.heater_cop_per_K", heat_slope, _from(f"{at}: {heat_why}"))
+    ac_cop = fastsim_cop(frac, setpoint, AC_COP_AMBIENT_C)
+    ac_why = (
+        f"FASTSim's COP frac_of_ideal_cop x T_cab/(T_amb - T_cab) at {AC_COP_AMBIENT_C:g} C "
+        f"ambient with the cabin at its set point (frac {frac:g}), held constant"
+    )
+    put("hvac.ac_cop_at_25C", ac_cop, _from(f"{at}: {ac_why}"))
+    put("hvac.ac_cop_per_K", 0.0, _from(f"{at}: {ac_why}"))
+    heat_cop_max = max(heat_cop + heat_slope * t for t in (-40.0, 60.0))
+    put(
+        "hvac.heater_max_W",
+        min(float(thermal_max), float(elec_max) * (1.0 if heat_slope == 0 else heat_cop_max)),
+        _from(f"{at}: min(pwr_thrml_max_watts, pwr_aux_for_hvac{suffix}_max_watts x COP)"),
+    )
+    put(
+        "hvac.ac_max_W",
+        min(float(thermal_max), float(elec_max) * ac_cop),
+        _from(f"{at}: min(pwr_thrml_max_watts, pwr_aux_for_hvac{suffix}_max_watts x A/C COP)"),
+    )
+    done["hvac"] = "mapped to [hvac]: set point, proportional gain, limits, COPs" + (
+        "; the pack's HVAC loop (te_set_res...) not modelled" if suffix else ""
+    )
+    return done
 
 
 def _name_the_other_defaults(put, values: dict[str, Any], groups: dict[str, type]) -> None:
