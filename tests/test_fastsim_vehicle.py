@@ -77,6 +77,7 @@ def test_leaf_values_come_from_the_file_and_say_so():
     for key in params.flat():
         if key.startswith(("vehicle.road_load", "btms.")) or key in {
             "battery.voltage_curve",
+            "battery.resistance_soc_factor",
             "thermal.initial_C",
             "hvac.cabin_initial_C",
         }:
