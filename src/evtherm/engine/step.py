@@ -242,22 +242,25 @@ def max_of(a, b):
 # Thermal step (Eq. 16, 17)
 # --------------------------------------------------------------------------------------------
 def phi_series(x):
-    """The Taylor series of ``expm1(x)/x`` through ``x^9/10!`` (Horner form).
+    """The Taylor series of ``expm1(x)/x`` through ``x^9/10!`` (Estrin's scheme).
 
     Below ``|x| < PHI_SERIES_LIMIT = 0.05`` its truncation error is below ``x^10/11! < 3e-21``
     relative: as accurate as ``expm1(x)/x`` and several times faster (and it vectorises).
-    Works on floats and on NumPy arrays alike.
+    Estrin's scheme (pairs of terms, then powers ``x^2, x^4, x^8``) instead of Horner's: four
+    dependent multiply-adds instead of nine, which matters because the series lies on the
+    step's chain from the current to the next temperature. Works on floats and on NumPy
+    arrays alike.
     """
-    p = 1.0 / 3628800.0
-    p = 1.0 / 362880.0 + x * p
-    p = 1.0 / 40320.0 + x * p
-    p = 1.0 / 5040.0 + x * p
-    p = 1.0 / 720.0 + x * p
-    p = 1.0 / 120.0 + x * p
-    p = 1.0 / 24.0 + x * p
-    p = 1.0 / 6.0 + x * p
-    p = 0.5 + x * p
-    return 1.0 + x * p
+    x2 = x * x
+    x4 = x2 * x2
+    a0 = 1.0 + x * 0.5
+    a1 = 1.0 / 6.0 + x * (1.0 / 24.0)
+    a2 = 1.0 / 120.0 + x * (1.0 / 720.0)
+    a3 = 1.0 / 5040.0 + x * (1.0 / 40320.0)
+    a4 = 1.0 / 362880.0 + x * (1.0 / 3628800.0)
+    b0 = a0 + x2 * a1
+    b1 = a2 + x2 * a3
+    return (b0 + x4 * b1) + (x4 * x4) * a4
 
 
 def phi(x: float) -> float:
@@ -478,25 +481,27 @@ def exp_small(x):
     Range reduction ``x = k*ln2 + r`` (``|r| <= ln2/2``), the Taylor series of ``exp(r)``
     through ``r^13/13!`` (truncation below ``(ln2/2)^14/14! < 5e-18`` relative) and the
     exact scale ``2^k`` built from its binary digits with selects (powers of two multiply
-    exactly). Within a few ulp of ``numpy.exp`` (``tests/test_engine_step.py``).
+    exactly). The series by Estrin's scheme (pairs of terms combined with ``r^2, r^4, r^8``:
+    four dependent multiply-adds instead of Horner's thirteen; the Arrhenius factor lies on
+    the step's chain from one temperature to the next). Within a few ulp of ``numpy.exp``
+    (``tests/test_engine_step.py``).
     """
     x = min_of(max_of(x, -EXP_SMALL_LIMIT), EXP_SMALL_LIMIT)
     k = (x * INV_LN2 + ROUND_MAGIC) - ROUND_MAGIC
     r = (x - k * LN2_HI) - k * LN2_LO
-    p = 1.0 / 6227020800.0
-    p = 1.0 / 479001600.0 + r * p
-    p = 1.0 / 39916800.0 + r * p
-    p = 1.0 / 3628800.0 + r * p
-    p = 1.0 / 362880.0 + r * p
-    p = 1.0 / 40320.0 + r * p
-    p = 1.0 / 5040.0 + r * p
-    p = 1.0 / 720.0 + r * p
-    p = 1.0 / 120.0 + r * p
-    p = 1.0 / 24.0 + r * p
-    p = 1.0 / 6.0 + r * p
-    p = 0.5 + r * p
-    p = 1.0 + r * p
-    p = 1.0 + r * p
+    r2 = r * r
+    r4 = r2 * r2
+    a0 = 1.0 + r
+    a1 = 0.5 + r * (1.0 / 6.0)
+    a2 = 1.0 / 24.0 + r * (1.0 / 120.0)
+    a3 = 1.0 / 720.0 + r * (1.0 / 5040.0)
+    a4 = 1.0 / 40320.0 + r * (1.0 / 362880.0)
+    a5 = 1.0 / 3628800.0 + r * (1.0 / 39916800.0)
+    a6 = 1.0 / 479001600.0 + r * (1.0 / 6227020800.0)
+    b0 = a0 + r2 * a1
+    b1 = a2 + r2 * a3
+    b2 = a4 + r2 * a5
+    p = (b0 + r4 * b1) + (r4 * r4) * (b2 + r4 * a6)
     # 2^k from the binary digits of k: powers of two, so that the product is exact and
     # p * 2^k (k < 0: with the exact reciprocal powers) equals p / 2^-k to the bit
     positive = k >= 0.0
