@@ -98,7 +98,7 @@ MUTANTS = [
       "    if abs(x) < PHI_SERIES_LIMIT:\n        return phi_series(x)",
       "    if abs(x) < 10.0:\n        return phi_series(x)",
       "exact step's series used beyond its range (threshold changed inside phi only)"),
-    m("E02", "engine", STEP, "    p = 0.5 + x * p\n", "    p = 0.4 + x * p\n",
+    m("E02", "engine", STEP, "    a0 = 1.0 + x * 0.5\n", "    a0 = 1.0 + x * 0.4\n",
       "wrong coefficient in the phi series"),
     m("E03", "engine", STEP, "    return math.expm1(x) / x\n", "    return math.exp(x) / x\n",
       "expm1 branch of phi uses exp"),
