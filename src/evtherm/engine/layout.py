@@ -27,7 +27,6 @@ from typing import Any
 
 import numpy as np
 
-from ..battery import RESISTANCE_SOC_MAX_POINTS
 from ..errors import InputError
 
 INTEGRATOR_EXACT = 0
@@ -229,7 +228,7 @@ P_TO_PACK = _S.slot("P_TO_PACK", "hvac.heater_to_pack_fraction", fast=False)
 #: the resistance against SOC (issue 11, item 1): ``battery.resistance_soc_factor`` as
 #: ``RSOC_POINTS`` fixed slots, its points then the last one repeated (no table: SOC 0, factor
 #: 1); P_RSOC_ON is 1 when the table is given
-RSOC_POINTS = RESISTANCE_SOC_MAX_POINTS  # 12: engine.step.soc_factor writes them out
+RSOC_POINTS = 12  # battery.RESISTANCE_SOC_MAX_POINTS; engine.step.soc_factor writes them out
 
 
 def _rsoc_point(column: int, k: int) -> Callable[[Any], float]:
