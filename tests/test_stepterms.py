@@ -61,9 +61,8 @@ def _random_soc_table():
 
 
 def test_soc_factor(term):
-    from evtherm.engine.layout import N_CONSTANTS, RSOC_POINTS, pack_scalars, pack_vehicle
-
     from evtherm.battery import RESISTANCE_SOC_MAX_POINTS
+    from evtherm.engine.layout import N_CONSTANTS, RSOC_POINTS, pack_scalars, pack_vehicle
 
     # step.soc_factor writes its points out, one line each: 12 of them, the most a table has
     assert RSOC_POINTS == 12 == RESISTANCE_SOC_MAX_POINTS
