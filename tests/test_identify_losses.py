@@ -222,6 +222,50 @@ def test_resistance_and_activation_energy_recovered_from_current_steps():
     assert result.interval95["battery.resistance_ohm"][0] > 0
 
 
+def test_resistance_stage_takes_the_soc_factor_as_given():
+    """With battery.resistance_soc_factor the steps follow R_ref f_T(T) f_SOC(SOC) (written out
+    here: the straight line between the table's points); the stage fits R_ref and E_a with the
+    table as given, and recovers them; without the table in the model the same steps give a
+    different R_ref. A drive without an SOC channel has its SOC counted from the current."""
+    from evtherm.identify.stages import drive_soc_pct, fit_resistance
+
+    table = {"soc_pct": [20.0, 50.0, 90.0], "factor": [1.6, 1.0, 1.3]}
+    rng = np.random.default_rng(5)
+    drives = []
+    for k in range(4):
+        n = 3000
+        t = np.arange(n, dtype=float)
+        i = np.repeat(rng.uniform(-60, 180, n // 20), 20)[:n] + rng.normal(0, 2, n)
+        temp = np.full(n, 5.0 + 10.0 * k)
+        soc = 95.0 - 75.0 * t / n
+        f_soc = np.where(soc < 50.0, 1.6 + (1.0 - 1.6) * (soc - 20.0) / 30.0,
+                         1.0 + (1.3 - 1.0) * (soc - 50.0) / 40.0)  # fmt: skip
+        f_soc = np.where(soc > 90.0, 1.3, f_soc)
+        factor = np.exp(30000.0 / 8.314 * (1.0 / (temp + 273.0) - 1.0 / 298.0)) * f_soc
+        u = 380.0 - 0.002 * t - 0.08 * factor * i + rng.normal(0, 0.2, n)
+        drives.append(DriveArrays(f"s{k}", t, np.zeros(n), np.zeros(n), np.zeros(n),
+                                  current_A=i, voltage_V=u, temperature_C=temp,
+                                  soc_pct=soc))  # fmt: skip
+    base = _base().with_values({"battery.resistance_ohm": 0.05,
+                                "battery.activation_energy_J_mol": 10000.0,
+                                "battery.resistance_soc_factor": table})  # fmt: skip
+    result = fit_resistance(drives, base)
+    for key, truth in (("battery.resistance_ohm", 0.08),
+                       ("battery.activation_energy_J_mol", 30000.0)):  # fmt: skip
+        est, se = result.values[key], result.stderr[key]
+        assert abs(est - truth) < 4 * se and se < 0.05 * truth, (key, est, truth, se)
+    plain = fit_resistance(drives, base.with_values({"battery.resistance_soc_factor": None}))
+    assert plain.values["battery.resistance_ohm"] > 0.088  # the table's mean is above 1
+    # without the SOC channel: counted from soc_initial_pct with the current (Eq. 21)
+    d = drives[0]
+    start = base.with_values({"battery.soc_initial_pct": 95.0})
+    d.soc_pct = None
+    counted = drive_soc_pct(d, start)
+    charge = np.concatenate([[0.0], np.cumsum(d.current_A[:-1])]) / 3600.0  # 1 s steps
+    np.testing.assert_allclose(counted, 95.0 - 100.0 * charge / start.battery.capacity_Ah)
+    assert fit_resistance(drives, start).info["converged"]
+
+
 def test_resistance_stage_skipped_with_the_reason_without_steps():
     """A drive whose current never steps by 30 A within 1 s cannot give the resistance: the
     stage is skipped with the reason (here the only stage: no set, a DataError naming it)."""

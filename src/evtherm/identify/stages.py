@@ -690,7 +690,9 @@ def thermal_regressors(
 
     The ohmic heat's regressor is ``f(T) i^2`` with the Arrhenius factor of ``params``
     (:func:`evtherm.battery.arrhenius_factor` at the measured temperature; 1 without
-    ``params`` or with ``E_a = 0``), so the linear forms share R(T) with the engine.
+    ``params`` or with ``E_a = 0``) times its resistance-SOC factor at the measured SOC
+    (:func:`soc_factor_at` at :func:`drive_soc_pct`), so the linear forms share R(T, SOC) with
+    the engine.
     """
     temp, _ = concat(drives, "temperature_C")
     i = np.concatenate(current) if current is not None else concat(drives, "current_A")[0]
@@ -702,6 +704,9 @@ def thermal_regressors(
         factor = arrhenius_factor(
             temp, params.battery.activation_energy_J_mol, params.battery.reference_temperature_C
         )
+    if params is not None and params.battery.resistance_soc()[0].size:
+        soc = np.concatenate([drive_soc_pct(d, params) for d in drives])
+        factor = factor * soc_factor_at(params, soc)
     return {
         R_THERM: factor * i * i,
         ENTROPIC: i * (temp + KELVIN_OFFSET),
@@ -1314,28 +1319,53 @@ START_IF_ZERO.update({R_BATT: 0.05})
 
 
 def current_steps(drives: Sequence[DriveArrays], every_s: float = STEP_EVERY_S,
-                  step_A: float = STEP_A) -> dict:  # fmt: skip
+                  step_A: float = STEP_A, params: Params | None = None) -> dict:  # fmt: skip
     """The current steps of every drive: samples ``every_s`` apart whose current changes by more
     than ``step_A``; the change of current and voltage and the temperature at the step.
 
     Over a step that short the open-circuit voltage does not move (the SOC changes by a
     hundredth of a per cent), so ``dV = -R(T) dI``: the pack resistance at the time scale of
-    the step, the one the engine's terminal voltage ``U_oc - R(T) i`` uses.
+    the step, the one the engine's terminal voltage ``U_oc - R(T) i`` uses. The SOC at the step
+    is :func:`drive_soc_pct` (with ``params``; NaN without).
     """
-    d_i, d_v, temp, seg, start = [], [], [], [], 0
+    d_i, d_v, temp, soc, seg, start = [], [], [], [], [], 0
     for d in drives:
         obs, _ = observation_rows(d.time_s, [slice(0, len(d))], every_s)
         i, v = d.current_A[obs], d.voltage_V[obs]
         t = d.temperature_C[obs] if d.temperature_C is not None else np.full(obs.size, np.nan)
+        q = drive_soc_pct(d, params)[obs] if params is not None else np.full(obs.size, np.nan)
         di, dv = np.diff(i), np.diff(v)
         keep = np.abs(di) > step_A
         d_i.append(di[keep])
         d_v.append(dv[keep])
         temp.append(0.5 * (t[:-1] + t[1:])[keep])
+        soc.append(0.5 * (q[:-1] + q[1:])[keep])
         seg.append(slice(start, start + int(keep.sum())))
         start += int(keep.sum())
     return {"d_i": np.concatenate(d_i), "d_v": np.concatenate(d_v),
-            "temperature_C": np.concatenate(temp), "segments": seg}  # fmt: skip
+            "temperature_C": np.concatenate(temp), "soc_pct": np.concatenate(soc),
+            "segments": seg}  # fmt: skip
+
+
+def drive_soc_pct(d: DriveArrays, params: Params) -> np.ndarray:
+    """A drive's SOC [%]: its logged channel, else counted from ``battery.soc_initial_pct``
+    with its current as the engine's step does (row ``j``'s current held until ``t_{j+1}``,
+    ``battery.capacity_Ah``)."""
+    if d.soc_pct is not None:
+        return np.asarray(d.soc_pct, dtype=float)
+    per_As = 100.0 / (params.battery.capacity_Ah * 3600.0)
+    drawn = np.concatenate([[0.0], np.cumsum(d.current_A[:-1] * np.diff(d.time_s))])
+    return params.battery.soc_initial_pct - drawn * per_As
+
+
+def soc_factor_at(params: Params | None, soc_pct) -> np.ndarray | float:
+    """The resistance-SOC factor of ``params`` (``battery.resistance_soc_factor``, by its NumPy
+    twin :func:`evtherm.battery.soc_resistance_factor`) at ``soc_pct``; 1 without a table."""
+    if params is None or params.battery.resistance_soc()[0].size == 0:
+        return 1.0
+    from ..battery import soc_resistance_factor
+
+    return soc_resistance_factor(soc_pct, *params.battery.resistance_soc())
 
 
 def fit_resistance(
@@ -1362,9 +1392,11 @@ def fit_resistance(
 
     Notes
     -----
-    ``dV_k = -R_ref exp(E_a/R_g (1/T_k - 1/T_ref)) dI_k`` (:func:`current_steps`), nonlinear
-    least squares with ``R_ref`` in log space; the factor is the one the engine applies to both
-    resistances (model notes, "Beyond the paper"), at the measured pack temperature.
+    ``dV_k = -R_ref exp(E_a/R_g (1/T_k - 1/T_ref)) f_SOC(SOC_k) dI_k`` (:func:`current_steps`),
+    nonlinear least squares with ``R_ref`` in log space; the factor is the one the engine
+    applies to both resistances (model notes, "Beyond the paper"), at the measured pack
+    temperature and SOC (``f_SOC = 1`` without ``battery.resistance_soc_factor``; the table is
+    taken as given).
     """
     require(drives, ["current_A", "voltage_V"], "resistance")
     free = [k for k in RESISTANCE_KEYS if k in free]
@@ -1372,7 +1404,7 @@ def fit_resistance(
         require(drives, ["temperature_C"], "resistance")
     if not free:
         raise InputError("resistance stage: no free parameter")
-    steps = current_steps(drives)
+    steps = current_steps(drives, params=params)
     n = steps["d_i"].size
     if n < MIN_STEPS:
         raise InputError(
@@ -1380,6 +1412,9 @@ def fit_resistance(
             f"{STEP_EVERY_S:g} s (needs {MIN_STEPS})"
         )
     d_i, d_v, temp = steps["d_i"], steps["d_v"], steps["temperature_C"]
+    # the table of battery.resistance_soc_factor is given, not fitted: R_ref is the resistance
+    # the engine scales by it
+    soc_f = soc_factor_at(params, steps["soc_pct"])
     kelvin = temp + KELVIN_OFFSET
     inv_ref = 1.0 / (params.battery.reference_temperature_C + KELVIN_OFFSET)
     x_t = np.where(np.isfinite(kelvin), 1.0 / kelvin - inv_ref, 0.0)
@@ -1400,7 +1435,7 @@ def fit_resistance(
 
     def model(x):
         p = unpack(x)
-        factor = np.exp(p[ACTIVATION] / GAS_CONSTANT * x_t)
+        factor = np.exp(p[ACTIVATION] / GAS_CONSTANT * x_t) * soc_f
         return p, factor, -p[R_BATT] * factor * d_i
 
     def residual(x):
