@@ -433,3 +433,27 @@ def test_a_demand_beyond_the_pack_but_capped_by_the_discharge_limit_is_served():
     assert miss.sum() > 10
     want = ref.current_at_power(8000.0, 360.0, 2.5)
     np.testing.assert_allclose(ts["current_A"].to_numpy()[miss], want, rtol=1e-12)
+
+
+def test_check_tables_take_the_resistance_at_50_pct_soc():
+    """evtherm check's steady tables (constant voltage at 50 % SOC) heat with
+    R f_T(T_amb) f_SOC(50 %): the ohmic part of tau against the reference's factors."""
+    from evtherm.check import thermal_table
+
+    table = {"soc_pct": [20.0, 60.0, 90.0], "factor": [1.6, 1.2, 1.4]}
+    p = base_params().with_values({"thermal.resistance_ohm": 0.1, "thermal.ambient_C": 5.0,
+                                   "battery.activation_energy_J_mol": 30000.0,
+                                   "battery.resistance_soc_factor": table})  # fmt: skip
+    off = p.with_values({"battery.resistance_soc_factor": None})
+    i = np.array([0.0, 100.0])
+    tau = thermal_table(p, i)["tau_K_per_s"]
+    tau_off = thermal_table(off, i)["tau_K_per_s"]
+    c = p.thermal.heat_capacity_J_K
+    f_t = ref.arrhenius(5.0, 30000.0, 25.0)
+    want = ref.soc_factor(50.0, table["soc_pct"], table["factor"])  # 1.3
+    assert (tau[1] - tau[0]) * c == pytest.approx(
+        0.1 * f_t * want * 100.0**2 + p.thermal.entropic_V_K * 273.0 * 100.0, rel=1e-12
+    )
+    assert (tau[1] - tau[0]) - (tau_off[1] - tau_off[0]) == pytest.approx(
+        0.1 * f_t * (want - 1.0) * 1e4 / c, rel=1e-10
+    )
