@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from evtherm import load_params, simulate, simulate_batch
+from evtherm.batch import _run, pack_drives, pack_params
 from evtherm.cycles import Cycle
 from evtherm.engine import compile as engine_compile
 
@@ -100,3 +101,41 @@ def test_a_plain_run_that_python_cannot_finish_is_the_compiled_one(monkeypatch):
     assert calls  # plain Python did raise
     assert auto.status == compiled.status == "numerical_failure"
     assert auto.summary == compiled.summary
+
+
+def test_a_small_batch_without_its_compiled_kernel_runs_run_after_run(monkeypatch):
+    """``layout="auto"``: when the batch kernel would have to be compiled for a small batch,
+    the runs go one after the other through the one-run kernel, with the same results."""
+    params = [
+        load_params("nissan-leaf-2013"),
+        load_params("nissan-leaf-2013").with_values({"thermal.conductance_W_K": 30.0}),
+        load_params("paper-table2"),
+    ]
+    drives = {"wave": wave(), "flat": Cycle(np.arange(0.0, 300.0), np.full(300, 20.0), name="flat")}
+    packed, packed_drives = pack_params(params), pack_drives(list(drives.values()))
+    reference = _run(packed, packed_drives, layout="runs", jit=True, outputs="full")
+    chosen = []
+    real_kernel = engine_compile.kernel
+
+    def spy(name, jit=True, steps=0):
+        chosen.append(name)
+        return real_kernel(name, jit, steps)
+
+    monkeypatch.setattr(engine_compile, "available", lambda compiled, args: False)
+    monkeypatch.setattr(engine_compile, "kernel", spy)
+    loop = _run(packed, packed_drives, jit=True, outputs="full")
+    assert "batch_run" in chosen
+    numbers = reference.summary.select_dtypes("number").columns
+    assert list(loop.summary.columns) == list(reference.summary.columns)
+    np.testing.assert_allclose(
+        loop.summary[numbers].to_numpy(float), reference.summary[numbers].to_numpy(float),
+        rtol=1e-12,
+    )  # fmt: skip
+    others = [c for c in reference.summary.columns if c not in numbers]
+    assert loop.summary[others].equals(reference.summary[others])
+    assert loop.histories.keys() == reference.histories.keys()
+    for name, values in reference.histories.items():
+        np.testing.assert_allclose(loop.histories[name], values, rtol=1e-12, err_msg=name)
+    for (p, d), row in loop.summary.iterrows():
+        one = simulate(drives[d], params[p], jit=True)
+        assert row["energy_kWh"] == pytest.approx(one.summary["energy_kWh"], rel=1e-12)

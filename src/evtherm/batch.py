@@ -6,7 +6,10 @@ parallel (``numba.prange``), the runs of a block advanced in lock-step by a bran
 that LLVM vectorises across runs. It repeats the step of :func:`evtherm.simulation` (the one loop
 of :mod:`evtherm.engine.loop`) operation for operation and gives the same numbers to the last bit as
 :func:`evtherm.engine.loop.runs_kernel` (one loop per run, ``layout="runs"`` in :func:`_run`). There
-is no Python code per step or per run. Summaries are accumulated
+is no Python code per step or per run, except for a small batch whose batch kernel is not
+compiled yet (``layout="loop"``, :data:`AUTO_LOOP_MAX_STEPS`): its runs go one after the other
+through the one-run kernel from Python, rather than compiling a batch kernel for it. Summaries
+are accumulated
 inside the loop, so a summary-only batch needs O(N x M) memory beyond the drives; full histories
 (O(N x M x steps)) are kept only with ``outputs="full"``.
 
@@ -490,6 +493,12 @@ def _per_param(name: str, value, n: int) -> np.ndarray:
 #: contiguously, the lanes scatter them (23 against 15-17 M vehicle-steps/s; measured:
 #: benchmarks/bench_batch.py, docs/performance.md).
 AUTO_LANES_MIN_RUNS = 16
+#: ``layout="auto"``: a batch of at most this many vehicle-steps whose batch kernel is neither
+#: compiled nor in the disk cache runs run after run through the one-run kernel (``"loop"``,
+#: one thread; the kernel :func:`evtherm.simulate` uses, whose compile costs a few seconds of
+#: CPU against 40-80 s for the batch kernels), instead of compiling the batch kernel for it: at
+#: about 10 M vehicle-steps/s a million take 0.1 s. A larger batch compiles its kernel.
+AUTO_LOOP_MAX_STEPS = 1_000_000
 
 
 def lane_blocks(run_drive: np.ndarray, n_drives: int) -> tuple[np.ndarray, np.ndarray]:
@@ -603,9 +612,11 @@ def _run(
         full,
         raw,
     )
-    if layout == "auto":
+    auto = layout == "auto"
+    if auto:
         many = n_runs >= AUTO_LANES_MIN_RUNS * (offsets.size - 1)
         layout = "lanes" if many and not full else "runs"
+    calls = []
     if layout == "lanes":
         block_runs, block_drive = lane_blocks(kernel_drive, offsets.size - 1)
         lean, resistive, table = block_variants(
@@ -618,14 +629,28 @@ def _run(
             chosen = codes == code
             version = (bool(code & 4), bool(code & 2), bool(code & 1), full)
             kernel = engine_compile.lanes_kernel(version, jit)
-            kernel(block_runs[chosen], block_drive[chosen], *arrays)
+            calls.append((kernel, (block_runs[chosen], block_drive[chosen], *arrays)))
+    elif layout == "runs":
+        calls.append((engine_compile.kernel("runs", jit), arrays))
+    if (
+        auto and jit and n_runs * max_steps <= AUTO_LOOP_MAX_STEPS
+        and not all(engine_compile.available(k, a) for k, a in calls)
+    ):  # fmt: skip
+        layout = "loop"
+    if layout == "lanes":
+        for kernel, args in calls:
+            kernel(*args)
+    elif layout == "loop":
+        one_run = engine_compile.kernel("batch_run", jit)
+        for r in range(n_runs):
+            one_run(r, *arrays)
     elif layout == "runs":
         runs = engine_compile.kernel("runs", jit)
         if plain_auto:
             runs = engine_compile.with_fallback("runs", runs)
         runs(*arrays)
     else:
-        raise InputError(f"layout {layout!r}: expected 'auto', 'lanes' or 'runs'")
+        raise InputError(f"layout {layout!r}: expected 'auto', 'lanes', 'runs' or 'loop'")
     names = [c.name for c in drives.cycles]
     drive_labels = names if len(set(names)) == len(names) else list(range(n_d))
     plabels = list(range(n_p)) if param_labels is None else list(param_labels)

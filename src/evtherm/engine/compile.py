@@ -36,6 +36,9 @@ REGISTRY: dict[str, tuple[str, str, bool]] = {
     # the lock-step batch: one kernel per version of the step, see lanes_kernel() below
     "lanes": ("evtherm.engine.lanes", "lanes_version", True),
     "online": ("evtherm.engine.online", "online_step", False),
+    # one run of a batch (the per-run kernel's body), called from Python run after run: a
+    # small batch in an environment whose batch kernels are not compiled yet
+    "batch_run": ("evtherm.engine.loop", "batch_run", False),
     "identify_temperature": ("evtherm.identify.thermal", "temperature_kernel", False),
 }
 #: The functions of a kernel module that its kernels call (compiled with them, not inlined).
@@ -51,6 +54,7 @@ PURPOSE = {
     "runs": "batch (per run)",
     "lanes": "batch",
     "online": "online step",
+    "batch_run": "simulation",
     "identify_temperature": "identification",
 }
 #: A first call longer than this [s] prints one line on a terminal.
@@ -157,6 +161,27 @@ def kernel(name: str, jit: bool | str = True, steps: int = 0):
             compiled = _jit(getattr(module, function), namespace, parallel)
             _kernels[name] = compiled
     return _FirstCall(name, compiled)
+
+
+def available(compiled, args) -> bool:
+    """True when ``compiled`` (what :func:`kernel` or :func:`lanes_kernel` returned) can run
+    ``args`` without compiling: compiled in this process already, or its machine code for
+    these argument types is in numba's on-disk cache (then loaded, as the call would)."""
+    if not isinstance(compiled, _FirstCall):
+        return True
+    dispatcher = compiled.dispatcher
+    try:
+        sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+        if tuple(sig) in dispatcher.overloads:
+            return True
+        with compile_lock(dispatcher):
+            loaded = dispatcher._cache.load_overload(sig, dispatcher.targetctx)
+        if loaded is None:
+            return False
+        dispatcher.compile(sig)  # registers the loaded code (no compile: a cache hit)
+        return True
+    except Exception:  # noqa: BLE001 - any doubt: not available, the caller compiles
+        return False
 
 
 def with_fallback(name: str, plain):
