@@ -36,6 +36,9 @@ REGISTRY: dict[str, tuple[str, str, bool]] = {
     # the lock-step batch: one kernel per version of the step, see lanes_kernel() below
     "lanes": ("evtherm.engine.lanes", "lanes_version", True),
     "online": ("evtherm.engine.online", "online_step", False),
+    # one run of a batch (the per-run kernel's body), called from Python run after run: a
+    # small batch in an environment whose batch kernels are not compiled yet
+    "batch_run": ("evtherm.engine.loop", "batch_run", False),
     "identify_temperature": ("evtherm.identify.thermal", "temperature_kernel", False),
 }
 #: The functions of a kernel module that its kernels call (compiled with them, not inlined).
@@ -51,6 +54,7 @@ PURPOSE = {
     "runs": "batch (per run)",
     "lanes": "batch",
     "online": "online step",
+    "batch_run": "simulation",
     "identify_temperature": "identification",
 }
 #: A first call longer than this [s] prints one line on a terminal.
@@ -66,9 +70,12 @@ _state: dict[str, Any] = {}
 #: the outputs named here copied back): NumPy scalars in a Python loop are several times
 #: slower than floats.
 ON_LISTS: dict[str, tuple[str, ...]] = {"run": ("out", "summary", "c")}
-#: With ``jit="auto"``, a run of at most this many steps in a process that has not imported
-#: numba runs as plain Python: importing numba and loading the cached machine code costs about
-#: as much as this many plain steps (measured: benchmarks/bench_start.py, docs/performance.md).
+#: With ``jit="auto"`` (the default of :func:`evtherm.simulate` and
+#: :func:`evtherm.simulate_batch`), a process that has not loaded numba runs its first steps as
+#: plain Python, up to this many in all (the runs of every kernel counted together): importing
+#: numba and loading the cached machine code costs about as much as this many plain steps, and
+#: compiling it in a fresh environment far more (measured: benchmarks/bench_start.py,
+#: docs/performance.md). Past the budget, or for a longer run, the compiled kernel is used.
 AUTO_PLAIN_MAX_STEPS = 20_000
 
 
@@ -105,8 +112,22 @@ def lanes_kernel(version: tuple[bool, ...], jit: bool = True):
 
 
 def prefer_compiled(steps: int) -> bool:
-    """``jit="auto"``: compiled when numba is loaded already or the run is long, else plain."""
-    return "numba" in sys.modules or steps > AUTO_PLAIN_MAX_STEPS
+    """``jit="auto"``: compiled when numba is loaded already or when this run would take the
+    process's plain-Python steps past :data:`AUTO_PLAIN_MAX_STEPS`, else plain."""
+    return "numba" in sys.modules or _state.get("plain_steps", 0) + steps > AUTO_PLAIN_MAX_STEPS
+
+
+def resolve_jit(jit: bool | str, steps: int) -> bool:
+    """``jit`` as a bool: ``"auto"`` decided by :func:`prefer_compiled` for a run (or batch) of
+    ``steps`` steps; a plain choice counts its steps against the process's budget."""
+    if jit == "auto":
+        if prefer_compiled(steps):
+            return True
+        _state["plain_steps"] = _state.get("plain_steps", 0) + int(steps)
+        return False
+    if isinstance(jit, str):
+        raise ValueError(f"jit {jit!r}: expected True, False or 'auto'")
+    return bool(jit)
 
 
 def kernel(name: str, jit: bool | str = True, steps: int = 0):
@@ -115,11 +136,12 @@ def kernel(name: str, jit: bool | str = True, steps: int = 0):
     ``jit="auto"`` chooses by :func:`prefer_compiled` for a run of ``steps`` steps: a short run
     in a fresh process (the command line) does not pay for importing numba.
     """
-    if jit == "auto":
-        jit = prefer_compiled(steps)
-    jit = bool(jit)
+    auto = jit == "auto"
+    jit = resolve_jit(jit, steps)
     if name == "lanes":
         raise ValueError("the lock-step kernel has versions: use lanes_kernel(version, jit)")
+    if auto and not jit:
+        return with_fallback(name, kernel(name, False))
     hit = _ready.get((name, jit))
     if hit is not None:
         return hit
@@ -140,6 +162,50 @@ def kernel(name: str, jit: bool | str = True, steps: int = 0):
             compiled = _jit(getattr(module, function), namespace, parallel)
             _kernels[name] = compiled
     return _FirstCall(name, compiled)
+
+
+def available(compiled, args) -> bool:
+    """True when ``compiled`` (what :func:`kernel` or :func:`lanes_kernel` returned) can run
+    ``args`` without compiling: compiled in this process already, or its machine code for
+    these argument types is in numba's on-disk cache (then loaded, as the call would)."""
+    if not isinstance(compiled, _FirstCall):
+        return True
+    dispatcher = compiled.dispatcher
+    try:
+        sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+        if tuple(sig) in dispatcher.overloads:
+            return True
+        with compile_lock(dispatcher):
+            loaded = dispatcher._cache.load_overload(sig, dispatcher.targetctx)
+        if loaded is None:
+            return False
+        dispatcher.compile(sig)  # registers the loaded code (no compile: a cache hit)
+        return True
+    except Exception:  # noqa: BLE001 - any doubt: not available, the caller compiles
+        return False
+
+
+def with_fallback(name: str, plain):
+    """``plain`` (kernel ``name`` as plain Python), rerun compiled where Python's floats raise.
+
+    The compiled kernels follow IEEE arithmetic (a division by zero gives inf, an overflow
+    inf); plain Python raises ``ZeroDivisionError``, ``OverflowError`` or a math domain error,
+    and NumPy scalars warn. A run that gets there (an unstable Euler step, a runaway
+    temperature) is then the compiled kernel's, which the guards at the end of the run judge as
+    usual; the kernel writes every output anew. ``jit="auto"`` runs its plain choice so."""
+
+    def run(*args):
+        import numpy as np
+
+        try:
+            with np.errstate(all="ignore"):
+                return plain(*args)
+        except (ArithmeticError, ValueError):
+            if _numba() is None:
+                raise
+            return kernel(name, True)(*args)
+
+    return run
 
 
 def compiled_step(name: str):

@@ -241,7 +241,9 @@ def _series(drives, segments, measured, model) -> dict:
             "drives": [d.name for d in drives]}  # fmt: skip
 
 
-def _per_drive(segments: list[slice], drives: Sequence[DriveArrays], measured, model) -> dict:
+def per_drive_metrics(
+    segments: list[slice], drives: Sequence[DriveArrays], measured, model
+) -> dict:
     return {
         d.name: channel_metrics(measured[s], model[s])
         for d, s in zip(drives, segments, strict=True)
@@ -396,7 +398,7 @@ def fit_force(
     )
     model = force + resid
     metrics = channel_metrics(force, model) | {"channel": "force_N", "unit": "N"}
-    metrics["per_drive"] = _per_drive(segments, drives, force, model)
+    metrics["per_drive"] = per_drive_metrics(segments, drives, force, model)
     metrics.update({k: info[k] for k in ("autocorrelation_factor", "condition") if k in info})
     return StageResult(
         "force", values, stderr, interval, corr, free, fixed, metrics, warns,
@@ -517,7 +519,7 @@ def fit_current(
     )
     model = current + resid
     metrics = channel_metrics(current, model) | {"channel": "current_A", "unit": "A"}
-    metrics["per_drive"] = _per_drive(segments, drives, current, model)
+    metrics["per_drive"] = per_drive_metrics(segments, drives, current, model)
     metrics.update({k: info[k] for k in ("autocorrelation_factor", "condition") if k in info})
     return StageResult(
         "current", values, stderr, interval, corr, free, fixed, metrics, warns,
@@ -662,7 +664,7 @@ def fit_vehicle_current(
     values = from_fit_coordinates(res.x, is_log)
     model_i = current + resid
     metrics = channel_metrics(current, model_i) | {"channel": "current_A", "unit": "A"}
-    metrics["per_drive"] = _per_drive(segments, drives, current, model_i)
+    metrics["per_drive"] = per_drive_metrics(segments, drives, current, model_i)
     metrics.update({k: info[k] for k in ("autocorrelation_factor", "condition")})
     fixed = {k: base[k] for k in JOINT_KEYS if k not in free}
     return StageResult(
@@ -688,7 +690,9 @@ def thermal_regressors(
 
     The ohmic heat's regressor is ``f(T) i^2`` with the Arrhenius factor of ``params``
     (:func:`evtherm.battery.arrhenius_factor` at the measured temperature; 1 without
-    ``params`` or with ``E_a = 0``), so the linear forms share R(T) with the engine.
+    ``params`` or with ``E_a = 0``) times its resistance-SOC factor at the measured SOC
+    (:func:`soc_factor_at` at :func:`drive_soc_pct`), so the linear forms share R(T, SOC) with
+    the engine.
     """
     temp, _ = concat(drives, "temperature_C")
     i = np.concatenate(current) if current is not None else concat(drives, "current_A")[0]
@@ -700,6 +704,9 @@ def thermal_regressors(
         factor = arrhenius_factor(
             temp, params.battery.activation_energy_J_mol, params.battery.reference_temperature_C
         )
+    if params is not None and params.battery.resistance_soc()[0].size:
+        soc = np.concatenate([drive_soc_pct(d, params) for d in drives])
+        factor = factor * soc_factor_at(params, soc)
     return {
         R_THERM: factor * i * i,
         ENTROPIC: i * (temp + KELVIN_OFFSET),
@@ -841,7 +848,7 @@ def fit_thermal_linear(
         temp_all = np.concatenate(temps)
         model_T = temp_all + (A_full @ theta - y_full) / c_therm
         metrics = channel_metrics(temp_all, model_T) | {"channel": "temperature_C", "unit": "C"}
-        metrics["per_drive"] = _per_drive(segments, drives, temp_all, model_T)
+        metrics["per_drive"] = per_drive_metrics(segments, drives, temp_all, model_T)
     metrics.update({k: info[k] for k in ("autocorrelation_factor", "condition") if k in info})
     extra = {"method": method}
     if method == "integral":
@@ -965,7 +972,7 @@ def fit_battery(
         interval[CAPACITY] = _log_interval(cap, se)
         names.append(CAPACITY)
         metrics = channel_metrics(y, y + resid) | {"channel": "soc_pct", "unit": "%"}
-        metrics["per_drive"] = _per_drive(segments, drives, y, y + resid)
+        metrics["per_drive"] = per_drive_metrics(segments, drives, y, y + resid)
         metrics["autocorrelation_factor"] = info["autocorrelation_factor"]
         series = _series(drives, segments, y, y + resid)
     if VOLTAGE in free:
@@ -1281,7 +1288,7 @@ def fit_vehicle_losses(
     model_i = model(res.x)[-1]
     current, segments = current_all, segments_all
     metrics = channel_metrics(current, model_i) | {"channel": "current_A", "unit": "A"}
-    metrics["per_drive"] = _per_drive(segments, drives, current, model_i)
+    metrics["per_drive"] = per_drive_metrics(segments, drives, current, model_i)
     metrics.update({k: info[k] for k in ("autocorrelation_factor", "condition")})
     metrics["observed_samples"] = int(obs.size)
     fixed = {k: base[k] for k in allowed if k not in free}
@@ -1312,28 +1319,53 @@ START_IF_ZERO.update({R_BATT: 0.05})
 
 
 def current_steps(drives: Sequence[DriveArrays], every_s: float = STEP_EVERY_S,
-                  step_A: float = STEP_A) -> dict:  # fmt: skip
+                  step_A: float = STEP_A, params: Params | None = None) -> dict:  # fmt: skip
     """The current steps of every drive: samples ``every_s`` apart whose current changes by more
     than ``step_A``; the change of current and voltage and the temperature at the step.
 
     Over a step that short the open-circuit voltage does not move (the SOC changes by a
     hundredth of a per cent), so ``dV = -R(T) dI``: the pack resistance at the time scale of
-    the step, the one the engine's terminal voltage ``U_oc - R(T) i`` uses.
+    the step, the one the engine's terminal voltage ``U_oc - R(T) i`` uses. The SOC at the step
+    is :func:`drive_soc_pct` (with ``params``; NaN without).
     """
-    d_i, d_v, temp, seg, start = [], [], [], [], 0
+    d_i, d_v, temp, soc, seg, start = [], [], [], [], [], 0
     for d in drives:
         obs, _ = observation_rows(d.time_s, [slice(0, len(d))], every_s)
         i, v = d.current_A[obs], d.voltage_V[obs]
         t = d.temperature_C[obs] if d.temperature_C is not None else np.full(obs.size, np.nan)
+        q = drive_soc_pct(d, params)[obs] if params is not None else np.full(obs.size, np.nan)
         di, dv = np.diff(i), np.diff(v)
         keep = np.abs(di) > step_A
         d_i.append(di[keep])
         d_v.append(dv[keep])
         temp.append(0.5 * (t[:-1] + t[1:])[keep])
+        soc.append(0.5 * (q[:-1] + q[1:])[keep])
         seg.append(slice(start, start + int(keep.sum())))
         start += int(keep.sum())
     return {"d_i": np.concatenate(d_i), "d_v": np.concatenate(d_v),
-            "temperature_C": np.concatenate(temp), "segments": seg}  # fmt: skip
+            "temperature_C": np.concatenate(temp), "soc_pct": np.concatenate(soc),
+            "segments": seg}  # fmt: skip
+
+
+def drive_soc_pct(d: DriveArrays, params: Params) -> np.ndarray:
+    """A drive's SOC [%]: its logged channel, else counted from ``battery.soc_initial_pct``
+    with its current as the engine's step does (row ``j``'s current held until ``t_{j+1}``,
+    ``battery.capacity_Ah``)."""
+    if d.soc_pct is not None:
+        return np.asarray(d.soc_pct, dtype=float)
+    per_As = 100.0 / (params.battery.capacity_Ah * 3600.0)
+    drawn = np.concatenate([[0.0], np.cumsum(d.current_A[:-1] * np.diff(d.time_s))])
+    return params.battery.soc_initial_pct - drawn * per_As
+
+
+def soc_factor_at(params: Params | None, soc_pct) -> np.ndarray | float:
+    """The resistance-SOC factor of ``params`` (``battery.resistance_soc_factor``, by its NumPy
+    twin :func:`evtherm.battery.soc_resistance_factor`) at ``soc_pct``; 1 without a table."""
+    if params is None or params.battery.resistance_soc()[0].size == 0:
+        return 1.0
+    from ..battery import soc_resistance_factor
+
+    return soc_resistance_factor(soc_pct, *params.battery.resistance_soc())
 
 
 def fit_resistance(
@@ -1360,9 +1392,11 @@ def fit_resistance(
 
     Notes
     -----
-    ``dV_k = -R_ref exp(E_a/R_g (1/T_k - 1/T_ref)) dI_k`` (:func:`current_steps`), nonlinear
-    least squares with ``R_ref`` in log space; the factor is the one the engine applies to both
-    resistances (model notes, "Beyond the paper"), at the measured pack temperature.
+    ``dV_k = -R_ref exp(E_a/R_g (1/T_k - 1/T_ref)) f_SOC(SOC_k) dI_k`` (:func:`current_steps`),
+    nonlinear least squares with ``R_ref`` in log space; the factor is the one the engine
+    applies to both resistances (model notes, "Beyond the paper"), at the measured pack
+    temperature and SOC (``f_SOC = 1`` without ``battery.resistance_soc_factor``; the table is
+    taken as given).
     """
     require(drives, ["current_A", "voltage_V"], "resistance")
     free = [k for k in RESISTANCE_KEYS if k in free]
@@ -1370,7 +1404,7 @@ def fit_resistance(
         require(drives, ["temperature_C"], "resistance")
     if not free:
         raise InputError("resistance stage: no free parameter")
-    steps = current_steps(drives)
+    steps = current_steps(drives, params=params)
     n = steps["d_i"].size
     if n < MIN_STEPS:
         raise InputError(
@@ -1378,6 +1412,9 @@ def fit_resistance(
             f"{STEP_EVERY_S:g} s (needs {MIN_STEPS})"
         )
     d_i, d_v, temp = steps["d_i"], steps["d_v"], steps["temperature_C"]
+    # the table of battery.resistance_soc_factor is given, not fitted: R_ref is the resistance
+    # the engine scales by it
+    soc_f = soc_factor_at(params, steps["soc_pct"])
     kelvin = temp + KELVIN_OFFSET
     inv_ref = 1.0 / (params.battery.reference_temperature_C + KELVIN_OFFSET)
     x_t = np.where(np.isfinite(kelvin), 1.0 / kelvin - inv_ref, 0.0)
@@ -1398,7 +1435,7 @@ def fit_resistance(
 
     def model(x):
         p = unpack(x)
-        factor = np.exp(p[ACTIVATION] / GAS_CONSTANT * x_t)
+        factor = np.exp(p[ACTIVATION] / GAS_CONSTANT * x_t) * soc_f
         return p, factor, -p[R_BATT] * factor * d_i
 
     def residual(x):
