@@ -9,7 +9,11 @@ lanes). Prints medians, vehicle-steps per second, the ratios, and the first call
 each (the lock-step versions compile on first use). The issue's target is >= 80 M
 vehicle-steps/s with the cabin on.
 
-Run: ``PYTHONPATH=src python benchmarks/bench_cabin.py [--smoke] [--runs N]``.
+``--cpu`` also prints the lock-step kernel's CPU time per lane-step on one thread (minimum of
+9 calls of 2048 runs, ``time.process_time``), which a loaded machine disturbs less than the
+two-thread wall time.
+
+Run: ``PYTHONPATH=src python benchmarks/bench_cabin.py [--smoke] [--cpu] [--runs N]``.
 """
 
 from __future__ import annotations
@@ -75,6 +79,25 @@ def main() -> int:
     print(f"  on/off (lanes) = {on / rates['climate control off', 'lanes']:.2f}; "
           f"on, lanes/per-run kernel = {on / rates['climate control on', 'runs']:.2f}")  # fmt: skip
     print(f"  target >= 80 M/s with it on: {'met' if on >= 80e6 else 'missed'}")
+    if "--cpu" in sys.argv and not smoke:
+        cpu_runs = 2048
+        print(f"CPU per lane-step, 1 thread, {cpu_runs} runs, minimum of 9 (process_time)")
+        for label, params in variants.items():
+            packed = pack_params([params]).take(np.zeros(cpu_runs, dtype=np.int64))
+            packed.vehicle[:, core.V_MASS_KG] = rng.normal(1644.0, 40.0, cpu_runs)
+
+            def one(pk=packed):
+                return _run(pk, drives, outputs="summary", threads=1, ambient_C=-5.0,
+                            layout="lanes")  # fmt: skip
+
+            one()
+            times = []
+            for _ in range(9):
+                start = time.process_time()
+                one()
+                times.append(time.process_time() - start)
+            ns = min(times) * 1e9 / (cpu_runs * len(udds))
+            print(f"  {label:20s}: {ns:.2f} ns per lane-step")
     return 0
 
 
