@@ -557,23 +557,16 @@ def soc_knot(value, soc_pct, soc_k, factor_k, slope_k):
 def soc_factor(c, stride, lane, soc_pct):
     """Relative resistance against SOC ``f_SOC`` [-] from the run constants
     (``battery.resistance_soc_factor``): linear between the table's points, the end values
-    beyond them, exactly 1 with no table. The ``RSOC_POINTS`` fixed points are written out
-    (no loop), so that the lock-step lanes, which inline the row, still vectorise over runs.
+    beyond them, exactly 1 with no table. A loop of ``RSOC_POINTS`` (a constant) fixed
+    points: written out as twelve calls it made the row too large for LLVM to inline into the
+    one-run loop, which then ran 2x slower with or without a table (UDDS kernel 212 against
+    144 us, the paper's model 132 against 77 us; session 3); the lock-step lanes, which inline
+    the row, take the loop unrolled and vectorise as before (18.4 against 16.7 M/s, load 4).
     Twin: :func:`evtherm.battery.soc_resistance_factor`."""
     x, f, g = K_RSOC_X0 * stride + lane, K_RSOC_F0 * stride + lane, K_RSOC_S0 * stride + lane
     value = c[f]
-    value = soc_knot(value, soc_pct, c[x], c[f], c[g])
-    value = soc_knot(value, soc_pct, c[x + stride], c[f + stride], c[g + stride])
-    value = soc_knot(value, soc_pct, c[x + 2 * stride], c[f + 2 * stride], c[g + 2 * stride])
-    value = soc_knot(value, soc_pct, c[x + 3 * stride], c[f + 3 * stride], c[g + 3 * stride])
-    value = soc_knot(value, soc_pct, c[x + 4 * stride], c[f + 4 * stride], c[g + 4 * stride])
-    value = soc_knot(value, soc_pct, c[x + 5 * stride], c[f + 5 * stride], c[g + 5 * stride])
-    value = soc_knot(value, soc_pct, c[x + 6 * stride], c[f + 6 * stride], c[g + 6 * stride])
-    value = soc_knot(value, soc_pct, c[x + 7 * stride], c[f + 7 * stride], c[g + 7 * stride])
-    value = soc_knot(value, soc_pct, c[x + 8 * stride], c[f + 8 * stride], c[g + 8 * stride])
-    value = soc_knot(value, soc_pct, c[x + 9 * stride], c[f + 9 * stride], c[g + 9 * stride])
-    value = soc_knot(value, soc_pct, c[x + 10 * stride], c[f + 10 * stride], c[g + 10 * stride])
-    value = soc_knot(value, soc_pct, c[x + 11 * stride], c[f + 11 * stride], c[g + 11 * stride])
+    for k in range(RSOC_POINTS):
+        value = soc_knot(value, soc_pct, c[x + k * stride], c[f + k * stride], c[g + k * stride])
     return value if c[K_RSOC_ON * stride + lane] != 0.0 else 1.0
 
 
