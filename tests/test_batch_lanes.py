@@ -362,7 +362,10 @@ def test_lanes_with_cabins_equal_simulate(integrator, on_infeasible):
     assert len(seen) == 16 * len(drives)  # (set, soc0 9 or 90 %); t0 follows the set
 
 
+@pytest.mark.deep
 def test_lanes_cabin_histories_equal_simulate():
+    # deep: the lock-step cabin version with histories is one more compile (about 30 s of
+    # CPU), and layout="auto" sends full histories to the per-run kernel anyway
     sets, drives = cabin_sets(), cabin_drives()[:3]
     plist = [sets[r % len(sets)] for r in range(66)]
     result = _run(pack_params(plist), pack_drives(drives), outputs="full", layout="lanes",
