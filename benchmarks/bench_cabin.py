@@ -10,7 +10,9 @@ each (the lock-step versions compile on first use). The issue's target is >= 80 
 vehicle-steps/s with the cabin on.
 
 ``--cpu`` also prints the lock-step kernel's CPU time per lane-step on one thread (minimum of
-9 calls of 2048 runs, ``time.process_time``), which a loaded machine disturbs less than the
+9 calls of 2048 runs, ``time.thread_time`` of the calling thread, which runs a one-thread
+kernel; the process time would count the other idle workers spinning), which a loaded machine
+disturbs less than the
 two-thread wall time.
 
 Run: ``PYTHONPATH=src python benchmarks/bench_cabin.py [--smoke] [--cpu] [--runs N]``.
@@ -81,7 +83,7 @@ def main() -> int:
     print(f"  target >= 80 M/s with it on: {'met' if on >= 80e6 else 'missed'}")
     if "--cpu" in sys.argv and not smoke:
         cpu_runs = 2048
-        print(f"CPU per lane-step, 1 thread, {cpu_runs} runs, minimum of 9 (process_time)")
+        print(f"CPU per lane-step, 1 thread, {cpu_runs} runs, minimum of 9 (thread_time)")
         for label, params in variants.items():
             packed = pack_params([params]).take(np.zeros(cpu_runs, dtype=np.int64))
             packed.vehicle[:, core.V_MASS_KG] = rng.normal(1644.0, 40.0, cpu_runs)
@@ -93,9 +95,9 @@ def main() -> int:
             one()
             times = []
             for _ in range(9):
-                start = time.process_time()
+                start = time.thread_time()
                 one()
-                times.append(time.process_time() - start)
+                times.append(time.thread_time() - start)
             ns = min(times) * 1e9 / (cpu_runs * len(udds))
             print(f"  {label:20s}: {ns:.2f} ns per lane-step")
     return 0
