@@ -17,7 +17,6 @@ import signal
 import stat
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -368,33 +367,101 @@ def test_5_charge_cp_with_an_overflowing_curve(tmp_path, monkeypatch, capsys):
 # --------------------------------------------------------------------------------------------
 # 6. stale staging and lock files; SIGTERM and SIGHUP
 # --------------------------------------------------------------------------------------------
+MARKER = "evtherm-marker: "
+
+
+def _default_signals() -> None:
+    """In the child: SIGINT, SIGTERM and SIGHUP at their defaults. The command line leaves a
+    signal its parent ignores ignored (``nohup``), and a pytest-xdist worker started from a
+    shell without a terminal may ignore SIGINT and SIGHUP."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def _start(tmp_path: Path, out: str) -> subprocess.Popen:
+    """A long ``simulate`` (1.2 million steps: seconds of computing) that prints the command
+    line's test markers (``EVTHERM_TEST_MARKERS=1``)."""
     argv = ["simulate", "--cycle", "constant:1", "--dt", "0.01", "--duration", "12000",
             "--no-figures", "--out", out]  # fmt: skip
+    env = os.environ | {"EVTHERM_TEST_MARKERS": "1"}
     return subprocess.Popen(PYTHON + argv, cwd=tmp_path, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+                            stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=_default_signals)  # fmt: skip
+
+
+def _signal_at(proc: subprocess.Popen, name: str, sig: int | None) -> None:
+    """Read stderr up to the marker ``name``, then send ``sig`` (None: nothing)."""
+    seen = []
+    while True:
+        line = proc.stderr.readline()
+        if not line:
+            proc.wait(timeout=60)
+            pytest.fail(f"the run ended before the marker {name!r}: {seen}, {proc.returncode}")
+        seen.append(line.rstrip("\n"))
+        if seen[-1] == MARKER + name:
+            if sig is not None:
+                proc.send_signal(sig)
+            return
 
 
 def _wait_claimed(proc: subprocess.Popen, lock: Path) -> None:
-    deadline = time.monotonic() + 120
-    while not lock.exists():
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline
-        time.sleep(0.02)
-    time.sleep(0.3)
+    _signal_at(proc, "computing", None)  # the claim is made before the run starts
+    assert lock.exists()
 
 
+@pytest.mark.parametrize("at", ["main", "computing"])
 @pytest.mark.parametrize(("sig", "code", "word"), [(signal.SIGTERM, 143, "terminated"),
                                                    (signal.SIGHUP, 129, "hung up")])  # fmt: skip
-def test_6_sigterm_and_sighup_end_like_ctrl_c(tmp_path, sig, code, word):
+def test_6_sigterm_and_sighup_end_like_ctrl_c(tmp_path, sig, code, word, at):
+    """At ``main`` the command's modules are still loading (the handlers were installed too
+    late: the signal killed the run without a word, or was lost where the parent ignores it
+    and the run went on to exit 0); at ``computing`` the kernel runs (or compiles)."""
     proc = _start(tmp_path, "run")
-    _wait_claimed(proc, tmp_path / ".run.evtherm-lock")
-    proc.send_signal(sig)
+    _signal_at(proc, at, sig)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == code, err
-    assert err.strip().splitlines() == [
+    assert [ln for ln in err.strip().splitlines() if not ln.startswith(MARKER)] == [
         f"evtherm: {word} ({signal.Signals(sig).name}); no partial output was kept"
     ]
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGHUP])
+def test_6_a_signal_whose_exception_is_lost_still_stops_the_run(tmp_path, monkeypatch, capsys,
+                                                                sig):  # fmt: skip
+    """The handler's exception raised inside a ``__del__`` (numba and llvmlite run many while
+    a kernel compiles) is printed as "Exception ignored" and lost; the run must still stop
+    before its results are published, with the signal's exit code."""
+    import gc
+
+    from evtherm import cli as cli_package
+    from evtherm.cli.common import prepare_out, write_outputs
+
+    class SignalledOnCollection:
+        def __del__(self):
+            os.kill(os.getpid(), sig)  # the handler runs here, inside __del__
+            for _ in range(100):  # bytecodes: the handler's turn comes in this loop
+                pass
+
+    def command(args):
+        folder = prepare_out("run", False, ["a.txt"])
+        SignalledOnCollection()  # collected at once (reference count 0): __del__ runs
+        gc.collect()
+        write_outputs(folder, {"a.txt": lambda path: path.write_text("results\n")})
+        return 0
+
+    lost = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda info: lost.append(info.exc_type))
+    monkeypatch.setitem(cli_package.COMMANDS, "cycles", command)
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGHUP)}
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # an xdist worker ignores it
+    try:
+        code, _, err = cli(tmp_path, monkeypatch, capsys, "cycles")
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    assert lost and issubclass(lost[0], KeyboardInterrupt)  # lost: what the test is about
+    assert code == 128 + int(sig), err
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 

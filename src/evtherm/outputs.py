@@ -253,6 +253,8 @@ class Claim:
         staging = self.stage()
         names = list(names)
         with signals_blocked():
+            for check in BEFORE_COMMIT:
+                check()  # a stop request whose exception was lost stops the run here
             self._publish(staging, names)
             self.published = True
 
@@ -332,6 +334,10 @@ def signals_blocked():
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
+
+#: Called in :meth:`Claim.publish` just before the commit point; one that raises stops the
+#: publication (the command line's :func:`evtherm.cli.common.raise_if_requested`).
+BEFORE_COMMIT: list[Callable[[], None]] = []
 
 #: Claims held by this process, released by :func:`release_all` (the command line's finally).
 _CLAIMS: list[Claim] = []

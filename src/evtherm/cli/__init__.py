@@ -20,13 +20,16 @@ from ..errors import EvthermError, NumericalError
 from ..outputs import release_all
 from .common import (
     EXIT_BAD_INPUT,
+    EXIT_HANGUP,
     EXIT_INTERRUPTED,
     EXIT_NUMERICAL_FAILURE,
+    EXIT_TERMINATED,
     Parser,
     install_signal_handlers,
     interrupted_exit,
     marker,
     one_line,
+    raise_if_requested,
     restore_signal_handlers,
     version,
 )  # fmt: skip
@@ -104,6 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     command = None
     previous_handlers: dict = {}
     try:
+        # first: a signal during the command's imports must end the run as well as one later
+        previous_handlers = install_signal_handlers()
         marker("main")
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -111,8 +116,9 @@ def main(argv: list[str] | None = None) -> int:
         if command is None:
             parser.print_help()
             return EXIT_BAD_INPUT
-        previous_handlers = install_signal_handlers()
-        return _run(args)
+        code = _run(args)
+        raise_if_requested()  # a stop request whose exception was lost (see there)
+        return code
     except NumericalError as exc:
         print(f"{_prefix(command)}: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_NUMERICAL_FAILURE
@@ -155,7 +161,7 @@ def run_module() -> None:
     except KeyboardInterrupt:  # between main's return and here
         print(INTERRUPTED_MESSAGE, file=sys.stderr)
         code = EXIT_INTERRUPTED
-    if code == EXIT_INTERRUPTED:
+    if code in (EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_HANGUP):
         import os
 
         for stream in (sys.stdout, sys.stderr):

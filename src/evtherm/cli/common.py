@@ -168,29 +168,58 @@ class Terminated(KeyboardInterrupt):
         self.signum = signum
 
 
+#: The signals that asked this run to stop (kept after the handler's exception: see
+#: :func:`raise_if_requested`).
+_REQUESTED: list[int] = []
+#: The signals the command line handles: Ctrl-C (SIGINT), SIGTERM, SIGHUP.
+HANDLED = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
 def _on_signal(signum, frame) -> None:
     if outputs.any_published():
         return  # the results are complete and in place: finish normally
+    _REQUESTED.append(signum)
     raise Terminated(signum)
 
 
-def install_signal_handlers() -> dict:
-    """SIGTERM and SIGHUP end a run as Ctrl-C does: message, clean-up, exit 143 / 129.
+def raise_if_requested() -> None:
+    """Raise the stop request again if one arrived and its exception was lost.
 
-    Returns the previous handlers (for :func:`restore_signal_handlers`; ``main`` called in a
-    process that goes on, such as a test, leaves it as it was)."""
+    A handler that raises runs between any two bytecodes of the main thread, also inside a
+    ``__del__`` or a garbage-collector callback (numba and llvmlite run many while a kernel
+    compiles), where Python prints "Exception ignored" and goes on: the run would finish and
+    publish as if no signal had come. :mod:`evtherm.outputs` calls this before its commit point
+    (:data:`evtherm.outputs.BEFORE_COMMIT`) and :func:`evtherm.cli.main` after the command.
+    """
+    if _REQUESTED and not outputs.any_published():
+        raise Terminated(_REQUESTED[0])
+
+
+def install_signal_handlers() -> dict:
+    """Ctrl-C, SIGTERM and SIGHUP end a run with a message and clean-up: exit 130 / 143 / 129.
+
+    Called first in :func:`evtherm.cli.main`, before the command's modules load. A signal that
+    the parent set to be ignored stays ignored (``nohup``; Python leaves an ignored SIGINT alone
+    in the same way). Returns the previous handlers (for :func:`restore_signal_handlers`;
+    ``main`` called in a process that goes on, such as a test, leaves it as it was)."""
     previous = {}
+    _REQUESTED.clear()
     if threading.current_thread() is not threading.main_thread():
         return previous  # signal handlers can only be set in the main thread
-    for name in ("SIGTERM", "SIGHUP"):
-        if hasattr(signal, name):
-            previous[getattr(signal, name)] = signal.signal(getattr(signal, name), _on_signal)
+    for signum in HANDLED:
+        if signal.getsignal(signum) is signal.SIG_IGN:
+            continue
+        previous[signum] = signal.signal(signum, _on_signal)
+    if raise_if_requested not in outputs.BEFORE_COMMIT:
+        outputs.BEFORE_COMMIT.append(raise_if_requested)
     return previous
 
 
 def restore_signal_handlers(previous: dict) -> None:
     for signum, handler in previous.items():
         signal.signal(signum, handler)
+    if raise_if_requested in outputs.BEFORE_COMMIT:
+        outputs.BEFORE_COMMIT.remove(raise_if_requested)
 
 
 def interrupted_exit(exc: KeyboardInterrupt) -> int:
