@@ -77,6 +77,45 @@ def write_toml(path: Path, text: str) -> Path:
     return path
 
 
+MARKER = "evtherm-marker: "
+
+
+def _default_signals() -> None:
+    """In the child: SIGINT, SIGTERM and SIGHUP at their defaults. The command line leaves a
+    signal its parent ignores ignored (``nohup``), and a pytest-xdist worker started from a
+    shell without a terminal may ignore SIGINT and SIGHUP."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
+
+
+def _start(tmp_path: Path, argv: list[str] | str) -> subprocess.Popen:
+    """``evtherm ARGV`` printing the command line's test markers (``EVTHERM_TEST_MARKERS=1``);
+    ``argv`` a folder name: a long ``simulate`` into it (1.2 million steps: seconds of
+    computing)."""
+    if isinstance(argv, str):
+        argv = ["simulate", "--cycle", "constant:1", "--dt", "0.01", "--duration", "12000",
+                "--no-figures", "--out", argv]  # fmt: skip
+    env = os.environ | {"EVTHERM_TEST_MARKERS": "1"}
+    return subprocess.Popen(PYTHON + argv, cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=_default_signals)  # fmt: skip
+
+
+def _signal_at(proc: subprocess.Popen, name: str, sig: int | None) -> None:
+    """Read stderr up to the marker ``name``, then send ``sig`` (None: nothing)."""
+    seen = []
+    while True:
+        line = proc.stderr.readline()
+        if not line:
+            proc.wait(timeout=60)
+            pytest.fail(f"the run ended before the marker {name!r}: {seen}, {proc.returncode}")
+        seen.append(line.rstrip("\n"))
+        if seen[-1] == MARKER + name:
+            if sig is not None:
+                proc.send_signal(sig)
+            return
+
+
 # --------------------------------------------------------------------------------------------
 # 1. two runs into one folder: the second is refused before it runs
 # --------------------------------------------------------------------------------------------
@@ -102,15 +141,23 @@ def test_1_a_second_run_into_a_claimed_folder_is_refused(tmp_path, monkeypatch, 
 
 
 def test_1_two_real_runs_into_one_folder_one_result(tmp_path):
-    argv = ["simulate", "--no-figures", "--cycle", "constant:1", "--dt", "0.05",
-            "--duration", "20000", "--out", "race1"]  # fmt: skip
-    procs = [subprocess.Popen(PYTHON + argv, cwd=tmp_path, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for _ in range(2)]  # fmt: skip
-    results = [(p.wait(timeout=300), *p.communicate()) for p in procs]
-    codes = sorted(r[0] for r in results)
-    assert codes == [0, 2], results
-    loser = next(r for r in results if r[0] == 2)
-    assert "another evtherm run" in loser[2]
+    """The first run holds its claim (stopped with SIGSTOP right after its ``computing``
+    marker, so the overlap does not depend on timing); the second is refused before it runs;
+    the first, continued, publishes its results."""
+    argv = ["simulate", "--no-figures", "--cycle", "constant:1", "--dt", "1",
+            "--duration", "2000", "--out", "race1"]  # fmt: skip
+    first = _start(tmp_path, argv)
+    _signal_at(first, "computing", signal.SIGSTOP)
+    try:
+        second = subprocess.run(PYTHON + argv, cwd=tmp_path, capture_output=True, text=True,
+                                timeout=300)  # fmt: skip
+    finally:
+        first.send_signal(signal.SIGCONT)
+    _, err = first.communicate(timeout=300)
+    assert first.returncode == 0, err
+    assert second.returncode == 2, second.stderr
+    one_line_error(second.stderr, "another evtherm run")
+    assert len(pd.read_csv(tmp_path / "race1" / "timeseries.csv")) == 2001
     assert hidden(tmp_path) == []
 
 
@@ -367,43 +414,6 @@ def test_5_charge_cp_with_an_overflowing_curve(tmp_path, monkeypatch, capsys):
 # --------------------------------------------------------------------------------------------
 # 6. stale staging and lock files; SIGTERM and SIGHUP
 # --------------------------------------------------------------------------------------------
-MARKER = "evtherm-marker: "
-
-
-def _default_signals() -> None:
-    """In the child: SIGINT, SIGTERM and SIGHUP at their defaults. The command line leaves a
-    signal its parent ignores ignored (``nohup``), and a pytest-xdist worker started from a
-    shell without a terminal may ignore SIGINT and SIGHUP."""
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, signal.SIG_DFL)
-
-
-def _start(tmp_path: Path, out: str) -> subprocess.Popen:
-    """A long ``simulate`` (1.2 million steps: seconds of computing) that prints the command
-    line's test markers (``EVTHERM_TEST_MARKERS=1``)."""
-    argv = ["simulate", "--cycle", "constant:1", "--dt", "0.01", "--duration", "12000",
-            "--no-figures", "--out", out]  # fmt: skip
-    env = os.environ | {"EVTHERM_TEST_MARKERS": "1"}
-    return subprocess.Popen(PYTHON + argv, cwd=tmp_path, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env,
-                            preexec_fn=_default_signals)  # fmt: skip
-
-
-def _signal_at(proc: subprocess.Popen, name: str, sig: int | None) -> None:
-    """Read stderr up to the marker ``name``, then send ``sig`` (None: nothing)."""
-    seen = []
-    while True:
-        line = proc.stderr.readline()
-        if not line:
-            proc.wait(timeout=60)
-            pytest.fail(f"the run ended before the marker {name!r}: {seen}, {proc.returncode}")
-        seen.append(line.rstrip("\n"))
-        if seen[-1] == MARKER + name:
-            if sig is not None:
-                proc.send_signal(sig)
-            return
-
-
 def _wait_claimed(proc: subprocess.Popen, lock: Path) -> None:
     _signal_at(proc, "computing", None)  # the claim is made before the run starts
     assert lock.exists()
