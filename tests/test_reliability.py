@@ -439,9 +439,10 @@ def test_6_sigterm_and_sighup_end_like_ctrl_c(tmp_path, sig, code, word, at):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGHUP])
 def test_6_a_signal_whose_exception_is_lost_still_stops_the_run(tmp_path, monkeypatch, capsys,
                                                                 sig):  # fmt: skip
-    """The handler's exception raised inside a ``__del__`` (numba and llvmlite run many while
-    a kernel compiles) is printed as "Exception ignored" and lost; the run must still stop
-    before its results are published, with the signal's exit code."""
+    """The handler's exception raised inside a callback from C (a ``__del__`` here; during a
+    cold compile, llvmlite's ctypes callback ``_raw_object_cache_notify`` was seen) is printed
+    as "Exception ignored" and lost; the run must still stop before its results are
+    published, with the signal's exit code (it exited 0 with its results published)."""
     import gc
 
     from evtherm import cli as cli_package

@@ -186,9 +186,10 @@ def raise_if_requested() -> None:
     """Raise the stop request again if one arrived and its exception was lost.
 
     A handler that raises runs between any two bytecodes of the main thread, also inside a
-    ``__del__`` or a garbage-collector callback (numba and llvmlite run many while a kernel
-    compiles), where Python prints "Exception ignored" and goes on: the run would finish and
-    publish as if no signal had come. :mod:`evtherm.outputs` calls this before its commit point
+    ``__del__``, a garbage-collector or a ctypes callback (llvmlite runs many while numba
+    compiles a kernel), where Python prints "Exception ignored" and goes on: the run would
+    finish and publish as if no signal had come (seen: a SIGHUP during a cold compile).
+    :mod:`evtherm.outputs` calls this before its commit point
     (:data:`evtherm.outputs.BEFORE_COMMIT`) and :func:`evtherm.cli.main` after the command.
     """
     if _REQUESTED and not outputs.any_published():
