@@ -465,7 +465,9 @@ def test_6_a_signal_whose_exception_is_lost_still_stops_the_run(tmp_path, monkey
     monkeypatch.setattr(sys, "unraisablehook", lambda info: lost.append(info.exc_type))
     monkeypatch.setitem(cli_package.COMMANDS, "cycles", command)
     previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGHUP)}
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # an xdist worker ignores it
+    # an xdist worker may ignore both, and the command line leaves an ignored signal ignored
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)  # main installs its handler before the command
     try:
         code, _, err = cli(tmp_path, monkeypatch, capsys, "cycles")
     finally:
