@@ -478,6 +478,33 @@ def test_6_a_signal_whose_exception_is_lost_still_stops_the_run(tmp_path, monkey
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
+def test_6_a_command_that_handles_the_interrupt_keeps_its_own_message(tmp_path, monkeypatch,
+                                                                      capsys):  # fmt: skip
+    """``sweep`` catches the interrupt itself (its chunks are whole: "continue with --resume")
+    and returns 130; the request recorded by the handler must not add a second message."""
+    from evtherm import cli as cli_package
+
+    def command(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):  # the handler runs in this loop
+                pass
+        except KeyboardInterrupt:
+            print("evtherm sweep: interrupted; continue with --resume", file=sys.stderr)
+            return 130
+        return 0
+
+    monkeypatch.setitem(cli_package.COMMANDS, "cycles", command)
+    previous = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # an xdist worker ignores it
+    try:
+        code, _, err = cli(tmp_path, monkeypatch, capsys, "cycles")
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert code == 130
+    assert err.strip().splitlines() == ["evtherm sweep: interrupted; continue with --resume"]
+
+
 def test_6_leftovers_of_a_killed_run_go_at_the_next_run(tmp_path, monkeypatch, capsys):
     proc = _start(tmp_path, "run")
     _wait_claimed(proc, tmp_path / ".run.evtherm-lock")

@@ -117,7 +117,8 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help()
             return EXIT_BAD_INPUT
         code = _run(args)
-        raise_if_requested()  # a stop request whose exception was lost (see there)
+        if code not in (EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_HANGUP):  # not handled (sweep)
+            raise_if_requested()  # a stop request whose exception was lost (see there)
         return code
     except NumericalError as exc:
         print(f"{_prefix(command)}: error: {one_line(exc)}", file=sys.stderr)
