@@ -23,6 +23,7 @@ kernels afresh in every copy)::
     python scripts/mutation_check.py --group engine --jobs 2
     python scripts/mutation_check.py --only E01,M04 -v   # show pytest's output
     python scripts/mutation_check.py --list       # list, and check that every snippet applies
+    python scripts/mutation_check.py --only C17 --tests tests/test_cabin.py::test_x  # one test
 
 The score is ``killed / applicable`` per group; docs/testing.md records the last run.
 """
@@ -623,8 +624,11 @@ def _copy_tree(dest: Path) -> None:
     shutil.copy2(ROOT / "pyproject.toml", dest / "pyproject.toml")
 
 
-def run_mutant(mutant: Mutant, verbose: bool, timeout_s: float) -> tuple[str, float, str]:
-    """``(outcome, seconds, detail)``: outcome killed / survived / error / timeout / n/a."""
+def run_mutant(
+    mutant: Mutant, verbose: bool, timeout_s: float, tests: list[str] | None = None
+) -> tuple[str, float, str]:
+    """``(outcome, seconds, detail)``: outcome killed / survived / error / timeout / n/a.
+    ``tests``: these test ids instead of the group's (which test kills it)."""
     reason = check_applicable(mutant)
     if reason:
         return "n/a", 0.0, reason
@@ -649,7 +653,7 @@ def run_mutant(mutant: Mutant, verbose: bool, timeout_s: float) -> tuple[str, fl
             shutil.rmtree(cache, ignore_errors=True)
         env["NUMBA_CACHE_DIR"] = str(cache)
         cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-               "-o", "addopts=", *GROUP_TESTS[mutant.group]]  # fmt: skip
+               "-o", "addopts=", *(tests or GROUP_TESTS[mutant.group])]  # fmt: skip
         try:
             proc = subprocess.run(
                 cmd, cwd=tree, env=env, capture_output=True, text=True, timeout=timeout_s
@@ -674,6 +678,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--group", choices=sorted(GROUP_TESTS), action="append")
     parser.add_argument("--only", help="comma-separated mutant ids")
+    parser.add_argument("--tests", help="comma-separated test ids to run instead of the group's")
     parser.add_argument("--list", action="store_true", help="list mutants and applicability")
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--timeout", type=float, default=900.0, help="per mutant [s]")
@@ -695,7 +700,10 @@ def main(argv: list[str] | None = None) -> int:
     for k in range(max(1, args.jobs)):
         _SLOTS.put(workdir / f"worker-{k}")
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        futures = {mu.id: pool.submit(run_mutant, mu, args.verbose, args.timeout) for mu in chosen}
+        tests = args.tests.split(",") if args.tests else None
+        futures = {
+            mu.id: pool.submit(run_mutant, mu, args.verbose, args.timeout, tests) for mu in chosen
+        }
         for mu in chosen:
             outcome, seconds, detail = futures[mu.id].result()
             results[mu.id] = outcome

@@ -223,6 +223,73 @@ def test_engine_cabin_terms_equal_the_numpy_twin():
             assert value == pytest.approx(float(want[key]), rel=1e-12, abs=1e-12), (k, key)
 
 
+def test_numpy_twin_against_the_reference_model():
+    """``evtherm.cabin.controller`` (the documented NumPy form) against the reference's
+    ``cabin_control`` (plain Python, written from the model notes) over the whole range: both
+    saturations, COPs on both sides of their clamps, heater-to-pack fractions 0-0.9; ``tau``
+    and ``eta`` against ``C dT/dt = UA (T_amb - T) + gains + (1 - f) Q_h - Q_c`` written here."""
+    from evtherm.cabin import controller
+
+    rng = np.random.default_rng(9)
+    for k in range(400):
+        extra = {
+            "hvac.heater_to_pack_fraction": float(rng.choice([0.0, rng.uniform(0, 0.9)])),
+            "hvac.heater_cop_at_0C": rng.uniform(1, 3),
+            "hvac.heater_cop_per_K": rng.uniform(0, 0.02),
+            "hvac.ac_cop_at_25C": rng.uniform(2, 4),
+            "hvac.ac_cop_per_K": rng.uniform(-0.03, 0),
+            "hvac.setpoint_C": rng.uniform(16, 28),
+            "hvac.heater_max_W": rng.uniform(500, 6000),
+            "hvac.ac_max_W": rng.uniform(500, 5000),
+        }
+        p = params(**extra)
+        values = {**CABIN, **extra}
+        cabin, amb = rng.uniform(-30, 60), rng.uniform(-60, 75)  # beyond the COP clamps too
+        elec, to_pack, heater, cooler = ref.cabin_control(values, cabin, amb)
+        got = controller(p.hvac, cabin, amb)
+        f = values["hvac.heater_to_pack_fraction"]
+        ua, c_cab = values["hvac.cabin_conductance_W_K"], values["hvac.cabin_heat_capacity_J_K"]
+        gains = values["hvac.solar_gain_W"] + values["hvac.internal_gain_W"]
+        dT_dt = (ua * (amb - cabin) + gains + (1.0 - f) * heater - cooler) / c_cab
+        expected = {"electrical_W": elec, "to_pack_W": to_pack, "heater_W": heater,
+                    "cooler_W": cooler, "to_cabin_W": (1.0 - f) * heater - cooler}  # fmt: skip
+        for key, value in expected.items():
+            assert float(got[key]) == pytest.approx(value, rel=1e-12, abs=1e-9), (k, key)
+        rate = float(got["tau_K_s"]) - float(got["eta_per_s"]) * cabin
+        assert rate == pytest.approx(dT_dt, rel=1e-9, abs=1e-12), k
+        assert float(got["eta_per_s"]) == pytest.approx(ua / c_cab, rel=1e-15)
+
+
+@pytest.mark.parametrize("interval", [0.0, 1.0])
+def test_online_stepper_with_the_cabin_against_the_reference_model(interval):
+    """The online stepper's own cabin coupling (heat to the pack, the climate control's power,
+    the cabin's step) against the reference model, both row conventions."""
+    from evtherm import OnlineStepper
+
+    rng = np.random.default_rng(4)
+    t = np.arange(0.0, 1800.0, 2.0)
+    speed = np.clip(13.0 + 9.0 * np.sin(t / 60.0) + rng.normal(0, 0.5, t.size), 0, None)
+    amb = np.where(t < 900.0, -8.0, 34.0)  # the heater, then the A/C
+    values = {**REF_BASE, "vehicle.interval_speed": interval, "hvac.heater_to_pack_fraction": 0.3}
+    columns, status = ref.run(
+        values, list(t), list(speed), curve=values["battery.voltage_V"], t0_C=3.0,
+        soc0_pct=95.0, ambient_C=amb,
+    )  # fmt: skip
+    assert status == "complete"
+    assert max(columns["heat_to_pack_W"]) > 100.0 and min(columns["hvac_heat_W"]) < -100.0
+    stepper = OnlineStepper(load_params(LEAF).with_values(values), 3.0, 95.0)
+    got = np.array(
+        [stepper.step(speed[j], amb[j], t[j] - t[j - 1] if j else 0.0) for j in range(t.size)]
+    )
+    for k, name in enumerate(("temperature_C", "soc_pct")):
+        np.testing.assert_allclose(got[:, k], columns[name], rtol=1e-9, atol=1e-9, err_msg=name)
+    current = np.asarray(columns["current_A"])
+    if interval:  # the current returned is that of the interval just ended
+        np.testing.assert_allclose(got[1:, 2], current[:-1], rtol=1e-9, atol=1e-9)
+    else:
+        np.testing.assert_allclose(got[:, 2], current, rtol=1e-9, atol=1e-9)
+
+
 # --------------------------------------------------------------------------------------------
 # every path: compiled loop, batch (the lanes hand cabin runs to the loop), online stepper
 # --------------------------------------------------------------------------------------------
