@@ -421,7 +421,9 @@ def test_btms_schedule_switches_a_running_heater_off():
 
 
 def test_simulate_batch_with_ten_minute_steps_against_the_reference():
-    """Lock-step lanes with |eta*dt| up to 6: the exact step's expm1 branch in the batch."""
+    """|eta*dt| up to 6: the exact step's expm1 branch in the batch, in both layouts (full
+    histories take the per-run kernel; the lock-step lanes redo those steps after their vector
+    loop, checked on the summary's temperatures)."""
     from evtherm import simulate_batch
 
     t = np.arange(0.0, 6 * 3600.0, 600.0)
@@ -440,4 +442,18 @@ def test_simulate_batch_with_ten_minute_steps_against_the_reference():
         got = batch.timeseries(k)["temperature_C"].to_numpy()
         ua = values["thermal.conductance_W_K"]
         np.testing.assert_allclose(got, expected, rtol=1e-10, err_msg=f"UA = {ua}")
+    # 16 sets: enough runs for the lock-step layout (batch.AUTO_LANES_MIN_RUNS)
+    sets = [BASE | {"thermal.conductance_W_K": ua, "thermal.heat_capacity_J_K": 4e4}
+            for ua in np.geomspace(5.0, 400.0, 16)]  # fmt: skip
+    lanes = simulate_batch(cycle, [package_params(v) for v in sets], t0_C=35.0, soc0_pct=90.0,
+                           jit=True).summary  # fmt: skip
+    for k, values in enumerate(sets):
+        columns, _ = ref.run(
+            values, list(t), list(drive["speed_mps"]), curve=values["battery.voltage_V"],
+            t0_C=35.0, soc0_pct=90.0,
+        )  # fmt: skip
+        expected = np.asarray(columns["temperature_C"])
+        for key, value in (("temperature_final_C", expected[-1]),
+                           ("temperature_max_C", expected.max())):  # fmt: skip
+            assert lanes[key].iloc[k] == pytest.approx(value, rel=1e-10), (k, key)
     assert 400.0 / 4e4 * 600.0 == pytest.approx(6.0)
