@@ -443,13 +443,15 @@ def test_simulate_batch_with_ten_minute_steps_against_the_reference():
         ua = values["thermal.conductance_W_K"]
         np.testing.assert_allclose(got, expected, rtol=1e-10, err_msg=f"UA = {ua}")
     # the lock-step layout (what a large batch of summaries takes), forced: a small batch whose
-    # kernel is not compiled yet would run through the one-run kernel
+    # kernel is not compiled yet would run through the one-run kernel. Plain Python: the same
+    # source (engine/lanes.py) without compiling a version of the lock-step kernel for it
+    # (test_batch_lanes.py and test_responses_run.py run the compiled lanes)
     from evtherm.batch import _run, pack_drives, pack_params
 
     sets = [BASE | {"thermal.conductance_W_K": ua, "thermal.heat_capacity_J_K": 4e4}
             for ua in np.geomspace(5.0, 400.0, 12)]  # fmt: skip
     lanes = _run(pack_params([package_params(v) for v in sets]), pack_drives([cycle]),
-                 t0_C=35.0, soc0_pct=90.0, layout="lanes", jit=True).summary  # fmt: skip
+                 t0_C=35.0, soc0_pct=90.0, layout="lanes", jit=False).summary  # fmt: skip
     for k, values in enumerate(sets):
         columns, _ = ref.run(
             values, list(t), list(drive["speed_mps"]), curve=values["battery.voltage_V"],
