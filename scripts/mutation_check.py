@@ -23,6 +23,7 @@ kernels afresh in every copy)::
     python scripts/mutation_check.py --group engine --jobs 2
     python scripts/mutation_check.py --only E01,M04 -v   # show pytest's output
     python scripts/mutation_check.py --list       # list, and check that every snippet applies
+    python scripts/mutation_check.py --only C17 --tests tests/test_cabin.py::test_x  # one test
 
 The score is ``killed / applicable`` per group; docs/testing.md records the last run.
 """
@@ -73,6 +74,7 @@ VEHICLE = "src/evtherm/vehicle.py"
 POWERTRAIN = "src/evtherm/powertrain.py"
 BATTERY = "src/evtherm/battery.py"
 IDENT = "src/evtherm/identify/thermal.py"
+CABIN = "src/evtherm/cabin.py"
 
 #: The tests each group runs (the reference tests first: they are the fast killers).
 GROUP_TESTS = {
@@ -90,6 +92,12 @@ GROUP_TESTS = {
                   "tests/test_responses_run.py"],
     "twins": ["tests/test_reference_responses.py", "tests/test_response_terms.py",
               "tests/test_stepterms.py"],
+    # issue 12: the cabin and its climate control (engine step, the loops' coupling, the NumPy
+    # twin in cabin.py); the reference model's cabin in test_cabin.py first
+    "cabin": ["tests/test_cabin.py", "tests/test_reference_model.py"],
+    # the interval rows (vehicle.step_motion, the online stepper's own interval row)
+    "motion": ["tests/test_interval_speed.py", "tests/test_reference_model.py",
+               "tests/test_reference_laws.py", "tests/test_online.py"],
 }  # fmt: skip
 
 MUTANTS = [
@@ -127,11 +135,10 @@ MUTANTS = [
       "    ua_air_sink = ua_air - ua_cool_sink\n", "coolant sink with the wrong sign"),
     m("E13", "engine", STEP, "btms_elec = heat_elec_w if heating else",
       "btms_elec = heat_w if heating else", "heater's electrical power ignores its COP"),
-    m("E14", "engine", STEP, "    current_root = i0 + 2.0 * power / (u_eff + root)\n",
-      "    current_root = i0 + 2.0 * power / (u_oc + root)\n",
+    m("E14", "engine", STEP, "    u_root = u_eff + root\n", "    u_root = u_oc + root\n",
       "current root uses U_oc instead of U_oc - R*i0"),
-    m("E15", "engine", STEP, "    current_peak = i0 + u_eff / (2.0 * r_safe)\n",
-      "    current_peak = i0 + u_oc / (2.0 * r_safe)\n", "maximum-power clip at the wrong current"),
+    m("E15", "engine", STEP, "    num_r = u_eff if negative else twice_power\n",
+      "    num_r = u_oc if negative else twice_power\n", "maximum-power clip at the wrong current"),
     m("E16", "engine", STEP,
       "    heat_input = r_heat * current * current + entropic_offset * current + ua_temp_sum - q0",
       "    heat_input = r_heat * current * current + entropic_offset * current + ua_temp_sum + q0",
@@ -252,8 +259,8 @@ MUTANTS = [
       "        power = battery_demand(traction, extra_W, btms_elec)\n",
       "accessory load dropped"),
     m("R15", "responses", STEP,
-      "    x_ramp = min(max((temperature_C - cold_C) / (span if ramp else 1.0), 0.0), 1.0)\n",
-      "    x_ramp = min(max((warm_C - temperature_C) / (span if ramp else 1.0), 0.0), 1.0)\n",
+      "    x_ramp = min_of(max_of((temperature_C - cold_C) / (span if ramp else 1.0), 0.0), 1.0)\n",
+      "    x_ramp = min_of(max_of((warm_C - temperature_C) / (span if ramp else 1.0), 0.0), 1.0)\n",
       "derating ramp inverted (more power in the cold)"),
     m("R16", "responses", STEP, "    x = x_ramp if ramp else x_step\n", "    x = x_ramp\n",
       "derating without ramp (cold = warm) takes the clamped ramp"),
@@ -261,8 +268,8 @@ MUTANTS = [
       "    return cold_fraction + (1.0 - cold_fraction) * x * x\n",
       "derating quadratic instead of linear"),
     m("R18", "responses", STEP,
-      "    s_ramp = min(max((100.0 - soc_pct) / (span if ramp else 1.0), 0.0), 1.0)\n",
-      "    s_ramp = min(max((100.0 - soc_pct) / (span if ramp else 1.0), 0.1), 1.0)\n",
+      "    s_ramp = min_of(max_of((100.0 - soc_pct) / (span if ramp else 1.0), 0.0), 1.0)\n",
+      "    s_ramp = min_of(max_of((100.0 - soc_pct) / (span if ramp else 1.0), 0.1), 1.0)\n",
       "a full pack still takes 10 % of the charge limit"),
     m("R19", "responses", STEP, "    s_step = 1.0 if soc_pct < 100.0 else 0.0\n",
       "    s_step = 1.0\n", "no taper (taper at 100 %): a full pack takes charge"),
@@ -279,11 +286,12 @@ MUTANTS = [
       "discharge limit falls to 0 at the floor (floor fraction dropped)"),
     m("R23", "responses", STEP, "    span = taper_soc_pct - floor_pct\n",
       "    span = taper_soc_pct\n", "discharge taper ramps to 0 % SOC, not to the floor"),
-    m("R24", "responses", STEP, "    current_root = 2.0 * power_W / (u_oc_V + root)\n",
-      "    current_root = 2.0 * power_W / (u_oc_V - root + 1e-300)\n",
+    m("R24", "responses", STEP, "    u_root = u_oc_V + root\n",
+      "    u_root = u_oc_V - root + 1e-300\n",
       "limit current on the non-physical (high-current) root"),
-    m("R25", "responses", STEP, "    current_peak = u_oc_V / (2.0 * r_safe)\n",
-      "    current_peak = u_oc_V / r_safe\n", "current above the power maximum U_oc/R"),
+    m("R25", "responses", STEP, "    num_r = u_oc_V if negative else twice_power\n",
+      "    num_r = 2.0 * u_oc_V if negative else twice_power\n",
+      "current above the power maximum U_oc/R"),
     m("R26", "responses", STEP,
       "    i_min = current_at_power(-(charge_W if has_charge else 0.0), u_oc, r_batt)\n",
       "    i_min = current_at_power(-(charge_W if has_charge else 0.0), u_oc, 0.0)\n",
@@ -303,9 +311,9 @@ MUTANTS = [
       "Arrhenius factor left out of the ohmic heat"),
     m("R31", "responses", STEP, "        r_batt = r_batt * factor\n", "        r_batt = r_batt\n",
       "Arrhenius factor left out of the voltage drop"),
-    m("R32", "responses", STEP, "        or accessory != 0.0\n", "",
+    m("R32", "responses", STEP, "        | (vehicle[V_ACCESSORY_W] != 0.0)\n", "",
       "an accessory load alone does not switch the responses on"),
-    m("R33", "responses", STEP, "        or air_from_ambient != 0.0\n", "",
+    m("R33", "responses", STEP, "        | (vehicle[V_AIR_FROM_AMBIENT] != 0.0)\n", "",
       "air density from ambient alone does not switch the responses on"),
     m("R34", "responses", STEP,
       "c[K_INV_T_REF * stride + lane] = 1.0 / (scalars[P_T_REF] + KELVIN_OFFSET)",
@@ -313,8 +321,10 @@ MUTANTS = [
       "Arrhenius reference with 273.15 (run constants)"),
     m("R35", "responses", STEP, "    a2 = 1.0 / 24.0 + r * (1.0 / 120.0)\n",
       "    a2 = 1.0 / 25.0 + r * (1.0 / 120.0)\n", "exp_small: wrong Taylor coefficient"),
-    m("R36", "responses", STEP, "    scale = scale * 65536.0 if b else scale\n",
-      "    scale = scale * 65535.0 if b else scale\n", "exp_small: wrong 2^16 scale"),
+    m("R36", "responses", STEP,
+      "    factor = (65536.0 if positive else 1.52587890625e-05) if b else 1.0\n",
+      "    factor = (65535.0 if positive else 1.52587890625e-05) if b else 1.0\n",
+      "exp_small: wrong 2^16 scale"),
     m("R37", "responses", STEP,
       "            u_oc, temperature, c[K_OCV_SLOPE * stride + lane], c[K_T_REF * stride + lane]\n",
       "            u_oc, ambient, c[K_OCV_SLOPE * stride + lane], c[K_T_REF * stride + lane]\n",
@@ -372,8 +382,10 @@ MUTANTS = [
       "    relative_air_speed = v + np.asarray(wind_speed_mps, dtype=float)\n    constant_N",
       "    relative_air_speed = v - np.asarray(wind_speed_mps, dtype=float)\n    constant_N",
       "road-load wind with the wrong sign"),
-    m("M17", "model", VEHICLE, "    accel[1:] = np.diff(v) / np.diff(t)\n",
-      "    accel[:-1] = np.diff(v) / np.diff(t)\n", "forward instead of backward difference"),
+    m("M17", "model", VEHICLE,
+      "        accel[0] = 0.0\n        np.divide(v[1:] - v[:-1], t[1:] - t[:-1], out=accel[1:])\n",
+      "        accel[-1] = 0.0\n        np.divide(v[1:] - v[:-1], t[1:] - t[:-1], out=accel[:-1])\n",
+      "forward instead of backward difference"),
     m("M18", "model", VEHICLE,
       "    inertia_N = rotating_mass_factor * mass_kg * a\n    grade_N = mass_kg * gravity_m_s2 * sin_alpha\n    rolling_N",
       "    inertia_N = mass_kg * a\n    grade_N = mass_kg * gravity_m_s2 * sin_alpha\n    rolling_N",
@@ -498,6 +510,89 @@ MUTANTS = [
       "    entropic_offset = ce * 273.15\n", "273.15 in the identification"),
     m("I07", "identify", IDENT, "            ph = phi(x)\n", "            ph = phi(-x)\n",
       "identification step with phi(+eta*dt)"),
+    # --- the cabin and its climate control (issue 12) ----------------------------------------
+    m("C01", "cabin", STEP,
+      "max(want, 0.0) * c[K_INV_CAB_SHARE * stride + lane], c[K_HEATER_MAX * stride + lane]",
+      "max(want, 0.0), c[K_HEATER_MAX * stride + lane]",
+      "heater delivers the cabin's need, not need/(1 - f) (the pack's share not added)"),
+    m("C02", "cabin", STEP, "    cooler = min(max(-want, 0.0), c[K_AC_MAX * stride + lane])\n",
+      "    cooler = max(-want, 0.0)\n", "A/C not capped at its maximum"),
+    m("C03", "cabin", STEP, "c[K_HEATER_COP_SLOPE * stride + lane], 0.0)",
+      "c[K_HEATER_COP_SLOPE * stride + lane], 25.0)", "heater COP line referenced at 25 C, not 0 C"),
+    m("C04", "cabin", STEP, "c[K_AC_COP_SLOPE * stride + lane],\n                     25.0)",
+      "c[K_AC_COP_SLOPE * stride + lane],\n                     0.0)",
+      "A/C COP line referenced at 0 C, not 25 C"),
+    m("C05", "cabin", STEP, "    t = min(max(ambient_C, COP_AMBIENT_LOW_C), COP_AMBIENT_HIGH_C)\n",
+      "    t = ambient_C\n", "COP lines not clamped to -40..60 C"),
+    m("C06", "cabin", STEP, "    elec = heater / cop_h + cooler / cop_c\n",
+      "    elec = heater / cop_h\n", "the A/C draws no electrical power"),
+    m("C07", "cabin", STEP, "    elec = heater / cop_h + cooler / cop_c\n",
+      "    elec = heater + cooler / cop_c\n", "the heater at COP 1 whatever its COP"),
+    m("C08", "cabin", STEP, "    to_pack = c[K_TO_PACK * stride + lane] * heater\n",
+      "    to_pack = 0.0 * heater\n", "heater-to-pack fraction lost (no heat to the pack)"),
+    m("C09", "cabin", STEP, "    into_cabin = c[K_CAB_SHARE * stride + lane] * heater - cooler\n",
+      "    into_cabin = heater - cooler\n", "the pack's share of the heater also heats the cabin"),
+    m("C10", "cabin", STEP, "    tau = (ua * ambient_C + gains + into_cabin) * inv_c\n",
+      "    tau = (ua * ambient_C + into_cabin) * inv_c\n",
+      "solar and internal gains left out of the cabin's dynamics"),
+    m("C11", "cabin", STEP,
+      "    return temperature_step(cabin_C, tau, eta, dt, phi(-eta * dt) if exact else 1.0)\n",
+      "    return temperature_step(cabin_C, tau, eta, dt, phi(eta * dt) if exact else 1.0)\n",
+      "cabin's exact step with phi(+eta*dt)"),
+    m("C12", "cabin", STEP,
+      "c[K_CAB_GAINS * stride + lane] = scalars[P_CAB_SOLAR] + scalars[P_CAB_INTERNAL]",
+      "c[K_CAB_GAINS * stride + lane] = scalars[P_CAB_SOLAR]",
+      "internal gain dropped (run constants)"),
+    m("C13", "cabin", LOOP, "            extra = extra + hvac_elec\n            heat = heat + to_pack\n",
+      "            extra = extra + hvac_elec\n            heat = heat\n",
+      "the run kernel forgets the heater's heat to the pack"),
+    m("C14", "cabin", LOOP, "            extra = extra + hvac_elec\n            heat = heat + to_pack\n",
+      "            extra = extra\n            heat = heat + to_pack\n",
+      "the run kernel does not draw the climate control's power"),
+    m("C15", "cabin", ONLINE, "        extra = extra + hvac_elec\n        heat = to_pack\n",
+      "        extra = extra + hvac_elec\n        heat = 0.0\n",
+      "the online stepper forgets the heater's heat to the pack"),
+    m("C16", "cabin", LOOP, "        cabin_C = ambient_C[0]\n", "        cabin_C = 20.0\n",
+      "the cabin starts at 20 C, not soaked at the first ambient"),
+    m("C17", "cabin", CABIN,
+      "    t = np.clip(np.asarray(ambient_C, dtype=float), low, high)\n",
+      "    t = np.asarray(ambient_C, dtype=float)\n", "twin: COP lines not clamped"),
+    m("C18", "cabin", CABIN,
+      "    return cop(ambient_C, hvac.heater_cop_at_0C, hvac.heater_cop_per_K, 0.0)\n",
+      "    return cop(ambient_C, hvac.heater_cop_at_0C, hvac.heater_cop_per_K, 25.0)\n",
+      "twin: heater COP referenced at 25 C"),
+    m("C19", "cabin", CABIN, "    inv_share = 1.0 / (1.0 - f) if f < 1.0 else 0.0\n",
+      "    inv_share = 1.0\n", "twin: the heater delivers the cabin's need only"),
+    m("C20", "cabin", CABIN, '        "to_pack_W": f * heater,\n',
+      '        "to_pack_W": (1.0 - f) * heater,\n', "twin: the cabin's share reported as the pack's"),
+    m("C21", "cabin", CABIN, '        "tau_K_s": (ua * ambient + gains + to_cabin) / c_cab,\n',
+      '        "tau_K_s": (ua * ambient + to_cabin) / c_cab,\n', "twin: gains left out of tau"),
+    m("C22", "cabin", CABIN,
+      "    electrical = heater / heater_cop(hvac, ambient) + cooler / ac_cop(hvac, ambient)\n",
+      "    electrical = heater / heater_cop(hvac, ambient) + cooler\n",
+      "twin: the A/C at COP 1"),
+    # --- the interval rows (vehicle.step_motion; the online stepper's interval row) ----------
+    m("S01", "motion", VEHICLE, "    speed[:-1] = 0.5 * (v[:-1] + v[1:])\n",
+      "    speed[:-1] = v[:-1]\n", "interval row at the left sample's speed, not the mean"),
+    m("S02", "motion", VEHICLE, "    speed[:-1] = 0.5 * (v[:-1] + v[1:])\n",
+      "    speed[:-1] = v[1:]\n", "interval row at the right sample's speed"),
+    m("S03", "motion", VEHICLE, "    accel[:-1] = np.diff(v) / np.diff(t)\n",
+      "    accel[1:] = np.diff(v) / np.diff(t)\n",
+      "interval row with the previous interval's acceleration"),
+    m("S04", "motion", VEHICLE, "    speed = v.copy()\n    accel = np.zeros_like(v)\n",
+      "    speed = np.zeros_like(v)\n    accel = np.zeros_like(v)\n",
+      "the last row (held over nothing) at speed 0, not V_n"),
+    m("S05", "motion", VEHICLE, "    if not interval:\n        return v, acceleration_backward(t, v)\n",
+      "    if True:\n        return v, acceleration_backward(t, v)\n",
+      "vehicle.interval_speed ignored (always the paper's rows)"),
+    m("S06", "motion", ONLINE,
+      "            state, config, ocv_table_V, 0.5 * (previous + speed), (speed - previous) / dt,\n",
+      "            state, config, ocv_table_V, speed, (speed - previous) / dt,\n",
+      "online interval row at the new sample's speed"),
+    m("S07", "motion", ONLINE,
+      "        _advance_state(state, config, dt, exact, 0.5 * (previous + speed))\n",
+      "        _advance_state(state, config, dt, exact, speed)\n",
+      "online interval distance at the new sample's speed"),
 ]  # fmt: skip
 
 
@@ -529,8 +624,11 @@ def _copy_tree(dest: Path) -> None:
     shutil.copy2(ROOT / "pyproject.toml", dest / "pyproject.toml")
 
 
-def run_mutant(mutant: Mutant, verbose: bool, timeout_s: float) -> tuple[str, float, str]:
-    """``(outcome, seconds, detail)``: outcome killed / survived / error / timeout / n/a."""
+def run_mutant(
+    mutant: Mutant, verbose: bool, timeout_s: float, tests: list[str] | None = None
+) -> tuple[str, float, str]:
+    """``(outcome, seconds, detail)``: outcome killed / survived / error / timeout / n/a.
+    ``tests``: these test ids instead of the group's (which test kills it)."""
     reason = check_applicable(mutant)
     if reason:
         return "n/a", 0.0, reason
@@ -555,7 +653,7 @@ def run_mutant(mutant: Mutant, verbose: bool, timeout_s: float) -> tuple[str, fl
             shutil.rmtree(cache, ignore_errors=True)
         env["NUMBA_CACHE_DIR"] = str(cache)
         cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-               "-o", "addopts=", *GROUP_TESTS[mutant.group]]  # fmt: skip
+               "-o", "addopts=", *(tests or GROUP_TESTS[mutant.group])]  # fmt: skip
         try:
             proc = subprocess.run(
                 cmd, cwd=tree, env=env, capture_output=True, text=True, timeout=timeout_s
@@ -580,6 +678,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--group", choices=sorted(GROUP_TESTS), action="append")
     parser.add_argument("--only", help="comma-separated mutant ids")
+    parser.add_argument("--tests", help="comma-separated test ids to run instead of the group's")
     parser.add_argument("--list", action="store_true", help="list mutants and applicability")
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--timeout", type=float, default=900.0, help="per mutant [s]")
@@ -601,7 +700,10 @@ def main(argv: list[str] | None = None) -> int:
     for k in range(max(1, args.jobs)):
         _SLOTS.put(workdir / f"worker-{k}")
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        futures = {mu.id: pool.submit(run_mutant, mu, args.verbose, args.timeout) for mu in chosen}
+        tests = args.tests.split(",") if args.tests else None
+        futures = {
+            mu.id: pool.submit(run_mutant, mu, args.verbose, args.timeout, tests) for mu in chosen
+        }
         for mu in chosen:
             outcome, seconds, detail = futures[mu.id].result()
             results[mu.id] = outcome

@@ -17,7 +17,6 @@ import signal
 import stat
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +77,45 @@ def write_toml(path: Path, text: str) -> Path:
     return path
 
 
+MARKER = "evtherm-marker: "
+
+
+def _default_signals() -> None:
+    """In the child: SIGINT, SIGTERM and SIGHUP at their defaults. The command line leaves a
+    signal its parent ignores ignored (``nohup``), and a pytest-xdist worker started from a
+    shell without a terminal may ignore SIGINT and SIGHUP."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
+
+
+def _start(tmp_path: Path, argv: list[str] | str) -> subprocess.Popen:
+    """``evtherm ARGV`` printing the command line's test markers (``EVTHERM_TEST_MARKERS=1``);
+    ``argv`` a folder name: a long ``simulate`` into it (1.2 million steps: seconds of
+    computing)."""
+    if isinstance(argv, str):
+        argv = ["simulate", "--cycle", "constant:1", "--dt", "0.01", "--duration", "12000",
+                "--no-figures", "--out", argv]  # fmt: skip
+    env = os.environ | {"EVTHERM_TEST_MARKERS": "1"}
+    return subprocess.Popen(PYTHON + argv, cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=_default_signals)  # fmt: skip
+
+
+def _signal_at(proc: subprocess.Popen, name: str, sig: int | None) -> None:
+    """Read stderr up to the marker ``name``, then send ``sig`` (None: nothing)."""
+    seen = []
+    while True:
+        line = proc.stderr.readline()
+        if not line:
+            proc.wait(timeout=60)
+            pytest.fail(f"the run ended before the marker {name!r}: {seen}, {proc.returncode}")
+        seen.append(line.rstrip("\n"))
+        if seen[-1] == MARKER + name:
+            if sig is not None:
+                proc.send_signal(sig)
+            return
+
+
 # --------------------------------------------------------------------------------------------
 # 1. two runs into one folder: the second is refused before it runs
 # --------------------------------------------------------------------------------------------
@@ -103,15 +141,23 @@ def test_1_a_second_run_into_a_claimed_folder_is_refused(tmp_path, monkeypatch, 
 
 
 def test_1_two_real_runs_into_one_folder_one_result(tmp_path):
-    argv = ["simulate", "--no-figures", "--cycle", "constant:1", "--dt", "0.05",
-            "--duration", "20000", "--out", "race1"]  # fmt: skip
-    procs = [subprocess.Popen(PYTHON + argv, cwd=tmp_path, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for _ in range(2)]  # fmt: skip
-    results = [(p.wait(timeout=300), *p.communicate()) for p in procs]
-    codes = sorted(r[0] for r in results)
-    assert codes == [0, 2], results
-    loser = next(r for r in results if r[0] == 2)
-    assert "another evtherm run" in loser[2]
+    """The first run holds its claim (stopped with SIGSTOP right after its ``computing``
+    marker, so the overlap does not depend on timing); the second is refused before it runs;
+    the first, continued, publishes its results."""
+    argv = ["simulate", "--no-figures", "--cycle", "constant:1", "--dt", "1",
+            "--duration", "2000", "--out", "race1"]  # fmt: skip
+    first = _start(tmp_path, argv)
+    _signal_at(first, "computing", signal.SIGSTOP)
+    try:
+        second = subprocess.run(PYTHON + argv, cwd=tmp_path, capture_output=True, text=True,
+                                timeout=300)  # fmt: skip
+    finally:
+        first.send_signal(signal.SIGCONT)
+    _, err = first.communicate(timeout=300)
+    assert first.returncode == 0, err
+    assert second.returncode == 2, second.stderr
+    one_line_error(second.stderr, "another evtherm run")
+    assert len(pd.read_csv(tmp_path / "race1" / "timeseries.csv")) == 2001
     assert hidden(tmp_path) == []
 
 
@@ -369,34 +415,95 @@ def test_5_charge_cp_with_an_overflowing_curve(tmp_path, monkeypatch, capsys):
 # --------------------------------------------------------------------------------------------
 # 6. stale staging and lock files; SIGTERM and SIGHUP
 # --------------------------------------------------------------------------------------------
-def _start(tmp_path: Path, out: str) -> subprocess.Popen:
-    argv = ["simulate", "--cycle", "constant:1", "--dt", "0.01", "--duration", "12000",
-            "--no-figures", "--out", out]  # fmt: skip
-    return subprocess.Popen(PYTHON + argv, cwd=tmp_path, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
-
-
 def _wait_claimed(proc: subprocess.Popen, lock: Path) -> None:
-    deadline = time.monotonic() + 120
-    while not lock.exists():
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline
-        time.sleep(0.02)
-    time.sleep(0.3)
+    _signal_at(proc, "computing", None)  # the claim is made before the run starts
+    assert lock.exists()
 
 
+@pytest.mark.parametrize("at", ["main", "computing"])
 @pytest.mark.parametrize(("sig", "code", "word"), [(signal.SIGTERM, 143, "terminated"),
                                                    (signal.SIGHUP, 129, "hung up")])  # fmt: skip
-def test_6_sigterm_and_sighup_end_like_ctrl_c(tmp_path, sig, code, word):
+def test_6_sigterm_and_sighup_end_like_ctrl_c(tmp_path, sig, code, word, at):
+    """At ``main`` the command's modules are still loading (the handlers were installed too
+    late: the signal killed the run without a word, or was lost where the parent ignores it
+    and the run went on to exit 0); at ``computing`` the kernel runs (or compiles)."""
     proc = _start(tmp_path, "run")
-    _wait_claimed(proc, tmp_path / ".run.evtherm-lock")
-    proc.send_signal(sig)
+    _signal_at(proc, at, sig)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == code, err
-    assert err.strip().splitlines() == [
+    assert [ln for ln in err.strip().splitlines() if not ln.startswith(MARKER)] == [
         f"evtherm: {word} ({signal.Signals(sig).name}); no partial output was kept"
     ]
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGHUP])
+def test_6_a_signal_whose_exception_is_lost_still_stops_the_run(tmp_path, monkeypatch, capsys,
+                                                                sig):  # fmt: skip
+    """The handler's exception raised inside a callback from C (a ``__del__`` here; during a
+    cold compile, llvmlite's ctypes callback ``_raw_object_cache_notify`` was seen) is printed
+    as "Exception ignored" and lost; the run must still stop before its results are
+    published, with the signal's exit code (it exited 0 with its results published)."""
+    import gc
+
+    from evtherm import cli as cli_package
+    from evtherm.cli.common import prepare_out, write_outputs
+
+    class SignalledOnCollection:
+        def __del__(self):
+            os.kill(os.getpid(), sig)  # the handler runs here, inside __del__
+            for _ in range(100):  # bytecodes: the handler's turn comes in this loop
+                pass
+
+    def command(args):
+        folder = prepare_out("run", False, ["a.txt"])
+        SignalledOnCollection()  # collected at once (reference count 0): __del__ runs
+        gc.collect()
+        write_outputs(folder, {"a.txt": lambda path: path.write_text("results\n")})
+        return 0
+
+    lost = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda info: lost.append(info.exc_type))
+    monkeypatch.setitem(cli_package.COMMANDS, "cycles", command)
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGHUP)}
+    # an xdist worker may ignore both, and the command line leaves an ignored signal ignored
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)  # main installs its handler before the command
+    try:
+        code, _, err = cli(tmp_path, monkeypatch, capsys, "cycles")
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    assert lost and issubclass(lost[0], KeyboardInterrupt)  # lost: what the test is about
+    assert code == 128 + int(sig), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_6_a_command_that_handles_the_interrupt_keeps_its_own_message(tmp_path, monkeypatch,
+                                                                      capsys):  # fmt: skip
+    """``sweep`` catches the interrupt itself (its chunks are whole: "continue with --resume")
+    and returns 130; the request recorded by the handler must not add a second message."""
+    from evtherm import cli as cli_package
+
+    def command(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):  # the handler runs in this loop
+                pass
+        except KeyboardInterrupt:
+            print("evtherm sweep: interrupted; continue with --resume", file=sys.stderr)
+            return 130
+        return 0
+
+    monkeypatch.setitem(cli_package.COMMANDS, "cycles", command)
+    previous = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # an xdist worker ignores it
+    try:
+        code, _, err = cli(tmp_path, monkeypatch, capsys, "cycles")
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert code == 130
+    assert err.strip().splitlines() == ["evtherm sweep: interrupted; continue with --resume"]
 
 
 def test_6_leftovers_of_a_killed_run_go_at_the_next_run(tmp_path, monkeypatch, capsys):
