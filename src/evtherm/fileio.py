@@ -57,6 +57,10 @@ def json_safe(value):
     return value
 
 
+#: Rows :func:`write_columns_csv` formats at a time.
+CSV_BLOCK_ROWS = 20_000
+
+
 def write_columns_csv(path: Path, columns: dict, float_format: str = "%.10g") -> None:
     """Write named columns of equal length as CSV, as ``pandas.DataFrame.to_csv`` would.
 
@@ -66,18 +70,23 @@ def write_columns_csv(path: Path, columns: dict, float_format: str = "%.10g") ->
     import numpy as np
 
     names = list(columns)
-    cells = []
-    for name in names:
-        values = np.asarray(columns[name])
+    arrays = [np.asarray(columns[name]) for name in names]
+    n = len(arrays[0]) if arrays else 0
+
+    def text(values: np.ndarray) -> list[str]:
         if values.dtype.kind == "f":
-            cells.append(["" if v != v else float_format % v for v in values.tolist()])
-        elif values.dtype.kind == "b":
-            cells.append([str(bool(v)) for v in values.tolist()])
-        else:
-            cells.append([str(v) for v in values.tolist()])
-    lines = [",".join(names)]
-    lines.extend(",".join(row) for row in zip(*cells, strict=True))
-    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+            return ["" if v != v else float_format % v for v in values.tolist()]
+        if values.dtype.kind == "b":
+            return [str(bool(v)) for v in values.tolist()]
+        return [str(v) for v in values.tolist()]
+
+    # in blocks of rows: the cells of a whole long run as Python strings took about 3 kB a
+    # row (3.4 GB for 1.2 million rows); a block's take a few MB
+    with open(path, "w", encoding="utf-8", newline="") as handle:
+        handle.write(",".join(names) + "\n")
+        for start in range(0, n, CSV_BLOCK_ROWS):
+            cells = [text(a[start : start + CSV_BLOCK_ROWS]) for a in arrays]
+            handle.write("\n".join(",".join(row) for row in zip(*cells, strict=True)) + "\n")
 
 
 def format_number(value: float, spec: str) -> str:
