@@ -59,6 +59,11 @@ FIRST_BATCH_COMPILED = """
 from evtherm import simulate_batch
 simulate_batch(["udds"], ["nissan-leaf-2013"] * 64, jit=True).summary
 """
+# more than batch.AUTO_LOOP_MAX_STEPS vehicle-steps: compiles the lock-step kernel
+FIRST_LARGE_BATCH = """
+from evtherm import simulate_batch
+simulate_batch(["udds"], ["nissan-leaf-2013"] * 1024, jit=True).summary
+"""
 
 
 def _env(extra: dict | None = None) -> dict:
@@ -178,9 +183,12 @@ def main() -> int:
     wall, cpu = medians(
         [PYTHON, "-c", FIRST_BATCH_COMPILED], fresh_repeats, fresh_cache=True, warmup=0
     )
-    line("  simulate_batch(64 runs, jit=True) (lanes)", wall, cpu, base)
+    line("  simulate_batch(64 runs, jit=True) (run after run)", wall, cpu, base)
+    # one process: the lock-step kernel's compile takes tens of seconds of CPU
+    wall, cpu = medians([PYTHON, "-c", FIRST_LARGE_BATCH], 1, fresh_cache=True, warmup=0)
+    line("  simulate_batch(1024 runs, jit=True) (lock-step)", wall, cpu, base, "(1 process)")
     if not smoke:
-        wall, notice = compile_notice(FIRST_BATCH_COMPILED)
+        wall, notice = compile_notice(FIRST_LARGE_BATCH)
         shown = notice.splitlines()[0] if notice else "(nothing printed)"
         print(f"  on a terminal, first simulate_batch ({wall:.1f} s): {shown}")
     return 0
