@@ -19,6 +19,8 @@ from .pipeline import Identification
 WINDOW_S = 300.0
 #: Most points drawn in a scatter panel.
 MAX_SCATTER_POINTS = 20000
+#: Points per drive of a slow channel's line in the time plot (drawn every k-th sample).
+MAX_LINE_POINTS = 3000
 
 _UNITS = {
     "vehicle.mass_kg": "kg",
@@ -190,14 +192,16 @@ def stage_figure(stage: StageResult, path: Path) -> None:
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2), constrained_layout=True,
                                    gridspec_kw={"width_ratios": [2.2, 1]})  # fmt: skip
     measured, model = s["measured"], s["model"]
-    slow = channel in ("temperature_C", "soc_pct")
+    slow = channel in ("temperature_C", "soc_pct", "cabin_C")
     if slow:
         offset = 0.0
         for name, seg in zip(s["drives"], s["segments"], strict=True):
             t = s["time_s"][seg]
             t = t - t[0] + offset
-            ax1.plot(t / 60.0, measured[seg], color="0.25", lw=0.9)
-            ax1.plot(t / 60.0, model[seg], color="tab:red", lw=1.0)
+            # a slow channel: every k-th sample of a long drive draws the same line
+            k = max(1, t.size // MAX_LINE_POINTS)
+            ax1.plot(t[::k] / 60.0, measured[seg][::k], color="0.25", lw=0.9)
+            ax1.plot(t[::k] / 60.0, model[seg][::k], color="tab:red", lw=1.0)
             ax1.axvline(offset / 60.0, color="0.8", lw=0.5)
             if len(s["drives"]) <= 16:
                 ax1.text(offset / 60.0, ax1.get_ylim()[1], name, fontsize=6, va="top")
@@ -214,7 +218,8 @@ def stage_figure(stage: StageResult, path: Path) -> None:
         name = s["drives"][s["segments"].index(seg)]
         ax1.set_xlabel(f"time in {name} [s]")
     ax1.set_ylabel(f"{channel} [{unit}]")
-    ax1.legend(["measured", "model"], fontsize=8, loc="best")
+    # a fixed corner: loc="best" searched every drawn point (3 of the fit's 9 s on 24 trips)
+    ax1.legend(["measured", "model"], fontsize=8, loc="upper right")
     ax1.grid(alpha=0.3)
     step = max(1, measured.size // MAX_SCATTER_POINTS)
     ax2.scatter(measured[::step], model[::step], s=2, alpha=0.3, color="tab:blue")
