@@ -32,20 +32,14 @@ from scipy import optimize, signal
 from ..cabin import cop
 from ..io.arrays import DriveArrays
 from ..params import Params
-from .estimates import (
-    StageResult,
-    channel_metrics,
-    covariance,
-    identifiability_warnings,
-    summarise_uncertainty,
-)
+from .estimates import StageResult, channel_metrics
 from .stages import (
     DEFAULT_BOUNDS,
     LOG_FLOOR,
     bounds_for,
     fit_coordinates,
     from_fit_coordinates,
-    held_at_bounds,
+    nonlinear_uncertainty,
     per_drive_metrics,
 )
 
@@ -194,13 +188,9 @@ def fit_cabin(
         m = int(p["observed"][1:].sum())
         segments.append(slice(start_row, start_row + m))
         start_row += m
-    cov, info = covariance(res.jac, res.fun, segments)
-    stderr, interval, corr = summarise_uncertainty(free, res.x, cov, info["dof"], is_log)
-    warns = identifiability_warnings(free, corr, info["rank"], "cabin")
-    at_bound = held_at_bounds(free, res.x, xlo, xhi)
-    warns += [f"cabin: {k} is held at a bound" for k in at_bound]
-    if not res.success:
-        warns.append(f"cabin: did not converge ({res.message})")
+    stderr, interval, corr, info, warns, at_bound = nonlinear_uncertainty(
+        "cabin", free, res, res.jac, res.fun, segments, is_log, xlo, xhi
+    )
     fitted = values_at(res.x)
     measured = np.concatenate([p["cabin"][1:][p["observed"][1:]] for p in pieces])
     model = measured + res.fun

@@ -109,6 +109,25 @@ def held_at_bounds(free: Sequence[str], x, lo, hi) -> list[str]:
     ]
 
 
+def nonlinear_uncertainty(stage: str, free: Sequence[str], res, jacobian, residual, segments,
+                          is_log, xlo, xhi):  # fmt: skip
+    """Standard errors, 95 % intervals, correlation and warnings of a bounded least-squares fit
+    (``res`` of :func:`scipy.optimize.least_squares` in fit coordinates, ``jacobian`` and
+    ``residual`` of the samples at its optimum): not-identifiable pairs, the quantities held at
+    a bound, and a fit that did not converge, each warning named by ``stage``.
+
+    Returns ``(stderr, interval95, correlation, info, warnings, at_bound)``.
+    """
+    cov, info = covariance(jacobian, residual, segments)
+    stderr, interval, corr = summarise_uncertainty(free, res.x, cov, info["dof"], is_log)
+    warns = identifiability_warnings(free, corr, info["rank"], stage)
+    at_bound = held_at_bounds(free, res.x, xlo, xhi)
+    warns += [f"{stage}: {k} is held at a bound" for k in at_bound]
+    if not res.success:
+        warns.append(f"{stage}: did not converge ({res.message})")
+    return stderr, interval, corr, info, warns, at_bound
+
+
 def fit_coordinates(
     keys: Sequence[str],
     start: Sequence[float],
@@ -652,15 +671,10 @@ def fit_vehicle_current(
         residual, x0, jac=jacobian, bounds=(xlo, xhi), x_scale=scale, method="trf",
         max_nfev=max_nfev, loss=loss, f_scale=f_scale_A,
     )  # fmt: skip
-    J = jacobian(res.x)
     resid = res.fun
-    cov, info = covariance(J, resid, segments)
-    stderr, interval, corr = summarise_uncertainty(free, res.x, cov, info["dof"], is_log)
-    warns = identifiability_warnings(free, corr, info["rank"], "vehicle+current")
-    at_bound = held_at_bounds(free, res.x, xlo, xhi)
-    warns += [f"vehicle+current: {k} is held at a bound" for k in at_bound]
-    if not res.success:
-        warns.append(f"vehicle+current: did not converge ({res.message})")
+    stderr, interval, corr, info, warns, at_bound = nonlinear_uncertainty(
+        "vehicle+current", free, res, jacobian(res.x), resid, segments, is_log, xlo, xhi
+    )
     values = from_fit_coordinates(res.x, is_log)
     model_i = current + resid
     metrics = channel_metrics(current, model_i) | {"channel": "current_A", "unit": "A"}
@@ -1273,15 +1287,10 @@ def fit_vehicle_losses(
         residual, x0, jac=jacobian, bounds=(xlo, xhi), x_scale=scale, method="trf",
         max_nfev=max_nfev, loss=loss, f_scale=f_scale_A,
     )  # fmt: skip
-    J = sample_jacobian(res.x)
-    resid = res.fun[:n_obs]
-    cov, info = covariance(J, resid, segments)
-    stderr, interval, corr = summarise_uncertainty(free, res.x, cov, info["dof"], is_log)
-    warns = identifiability_warnings(free, corr, info["rank"], "vehicle+losses")
-    at_bound = held_at_bounds(free, res.x, xlo, xhi)
-    warns += [f"vehicle+losses: {k} is held at a bound" for k in at_bound]
-    if not res.success:
-        warns.append(f"vehicle+losses: did not converge ({res.message})")
+    stderr, interval, corr, info, warns, at_bound = nonlinear_uncertainty(
+        "vehicle+losses", free, res, sample_jacobian(res.x), res.fun[:n_obs], segments, is_log,
+        xlo, xhi,
+    )  # fmt: skip
     values = from_fit_coordinates(res.x, is_log)
     pieces = pieces_all  # the metrics on every sample
     v, u, aux = pieces["v"], pieces["u"], pieces["aux"]
