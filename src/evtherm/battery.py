@@ -955,6 +955,21 @@ def _positive_number(x: Any, name: str) -> float:
     return float(x)
 
 
+def _check_soc_axis(soc: np.ndarray, name: str) -> None:
+    """An SOC axis of a table (``name`` in the messages): within 0..100 %, strictly increasing."""
+    out = np.flatnonzero((soc < SOC_MIN_PCT) | (soc > SOC_MAX_PCT))
+    if out.size:
+        i = out[0]
+        raise ParameterError(f"{name}[{i}] = {_show(soc[i])}: expected an SOC within 0..100 [%]")
+    dec = np.flatnonzero(np.diff(soc) <= 0.0)
+    if dec.size:
+        i = dec[0] + 1
+        raise ParameterError(
+            f"{name}[{i}] = {_show(soc[i])} is not greater than {name}[{i - 1}] = "
+            f"{_show(soc[i - 1])}: expected strictly increasing SOC"
+        )
+
+
 def _number_array(x: Any, name: str) -> np.ndarray:
     """A 1-D float array from a list or array, naming the first bad entry."""
     if isinstance(x, str | bytes | Mapping) or _is_number(x):
@@ -990,19 +1005,7 @@ def _validate_table(soc_pct: Any, voltage_V: Any, soc_name: str, v_name: str):
         )
     if soc.size < 2:
         raise ParameterError(f"{soc_name}: {soc.size} entries; expected at least 2")
-    out = np.flatnonzero((soc < SOC_MIN_PCT) | (soc > SOC_MAX_PCT))
-    if out.size:
-        i = out[0]
-        raise ParameterError(
-            f"{soc_name}[{i}] = {_show(soc[i])}: expected an SOC within 0..100 [%]"
-        )
-    dec = np.flatnonzero(np.diff(soc) <= 0.0)
-    if dec.size:
-        i = dec[0] + 1
-        raise ParameterError(
-            f"{soc_name}[{i}] = {_show(soc[i])} is not greater than {soc_name}[{i - 1}] = "
-            f"{_show(soc[i - 1])}: expected strictly increasing SOC"
-        )
+    _check_soc_axis(soc, soc_name)
     nonpos = np.flatnonzero(volt <= 0.0)
     if nonpos.size:
         i = nonpos[0]
@@ -1323,19 +1326,7 @@ def resistance_soc_table(
             f"{where}.soc_pct: {soc.size} entries; expected 2 to {RESISTANCE_SOC_MAX_POINTS} "
             "(or none: off)"
         )
-    out = np.flatnonzero((soc < SOC_MIN_PCT) | (soc > SOC_MAX_PCT))
-    if out.size:
-        i = out[0]
-        raise ParameterError(
-            f"{where}.soc_pct[{i}] = {_show(soc[i])}: expected an SOC within 0..100 [%]"
-        )
-    dec = np.flatnonzero(np.diff(soc) <= 0.0)
-    if dec.size:
-        i = dec[0] + 1
-        raise ParameterError(
-            f"{where}.soc_pct[{i}] = {_show(soc[i])} is not greater than {where}.soc_pct[{i - 1}]"
-            f" = {_show(soc[i - 1])}: expected strictly increasing SOC"
-        )
+    _check_soc_axis(soc, f"{where}.soc_pct")
     nonpos = np.flatnonzero(factor <= 0.0)
     if nonpos.size:
         i = nonpos[0]
