@@ -374,6 +374,33 @@ def test_powertrain_and_battery_current_against_the_reference():
     )
 
 
+@pytest.mark.parametrize("share", [0.95, 1.05])
+def test_the_feasible_power_is_that_of_the_voltage_left_after_the_auxiliary_current(share):
+    """With an auxiliary current ``i_0`` the pack delivers at most ``(U - R i_0)^2/(4R)`` on
+    top of it, not ``U^2/(4R)``: a demand just above the first (below the second) is
+    infeasible, one just below it draws ``i_0 + (U_eff - sqrt(U_eff^2 - 4RP))/(2R)``. At
+    standstill the demand is the drive's ``aux_power_W`` alone."""
+    from evtherm.errors import InfeasibleError
+
+    u, r, i0 = 360.0, 1.0, 100.0
+    u_eff = u - r * i0  # 260 V
+    p_max = u_eff**2 / (4.0 * r)  # 16.9 kW, against U^2/(4R) = 32.4 kW
+    demand = share * p_max
+    params = package_params(BASE | {"battery.resistance_ohm": r, "battery.voltage_V": u,
+                                    "powertrain.aux_current_A": i0})  # fmt: skip
+    t = np.arange(0.0, 5.0)
+    cyc = Cycle(t, np.zeros(t.size), name="parked", aux_power_W=np.full(t.size, demand))
+    if share > 1.0:
+        with pytest.raises(InfeasibleError, match="exceeds"):
+            simulate(cyc, params)
+        clipped = simulate(cyc, params, on_infeasible="clip")
+        assert clipped.timeseries["current_A"].iloc[0] == pytest.approx(i0 + u_eff / (2 * r))
+    else:
+        current = simulate(cyc, params).timeseries["current_A"].to_numpy()
+        x = (u_eff - math.sqrt(u_eff**2 - 4.0 * r * demand)) / (2.0 * r)
+        np.testing.assert_allclose(current, i0 + x, rtol=1e-12)
+
+
 def test_voltage_curves_against_their_formulas_beyond_both_ends():
     curve = battery.ScaledSOCCurve(CURVE_K, CURVE_EPS)
     soc = np.linspace(-30, 130, 321)

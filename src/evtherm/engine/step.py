@@ -431,23 +431,9 @@ def solve_current(u_oc, i0, power, r_batt, resistive):
     u_eff = u_oc - r_batt * i0
     if not resistive:
         return i0 + power / u_eff, True
-    disc = u_eff * u_eff - 4.0 * r_batt * power
-    negative = disc < 0.0
-    root = math.sqrt(0.0 if negative else disc)
-    no_r = r_batt == 0.0
-    r_safe = 1.0 if no_r else r_batt
-    # i0 + P/u_eff (R = 0), i0 + u_eff/(2R) (the peak) or i0 + 2P/(u_eff + root): the
-    # numerator and denominator are selected first, so that one division serves the three
-    # (the same operations on the same operands: the same result to the bit)
-    twice_power = 2.0 * power
-    u_root = u_eff + root
-    twice_r = 2.0 * r_safe
-    num_r = u_eff if negative else twice_power
-    den_r = twice_r if negative else u_root
-    num = power if no_r else num_r
-    den = u_eff if no_r else den_r
-    current = i0 + num / den
-    feasible = no_r | (negative ^ True)
+    # the root of (u_eff - R*x)*x = P in x = i - i0 (the peak u_eff/(2R) when infeasible)
+    current = i0 + current_at_power(power, u_eff, r_batt)
+    feasible = (r_batt == 0.0) | ((u_eff * u_eff - 4.0 * r_batt * power < 0.0) ^ True)
     return current, feasible
 
 
