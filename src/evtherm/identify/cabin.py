@@ -72,13 +72,6 @@ def cabin_drives(drives: Sequence[DriveArrays]) -> list[DriveArrays]:
     ]
 
 
-def _bin_means(t: np.ndarray, x: np.ndarray, bins: np.ndarray, n: int) -> np.ndarray:
-    count = np.bincount(bins, minlength=n).astype(float)
-    total = np.bincount(bins, weights=x, minlength=n)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return total / count
-
-
 def binned(d: DriveArrays, every_s: float = CABIN_EVERY_S) -> dict | None:
     """One drive as bin means: ``ambient``, ``heater``, ``ac`` (inputs, gaps interpolated),
     ``cabin`` and ``observed`` (bins whose every sample lies inside the sensor's range), from
@@ -92,10 +85,15 @@ def binned(d: DriveArrays, every_s: float = CABIN_EVERY_S) -> dict | None:
     inside = (cabin > low) & (cabin < high) & np.isfinite(cabin)
     count = np.bincount(bins, minlength=n)
     observed = (np.bincount(bins, weights=inside.astype(float), minlength=n) == count) & (count > 0)
-    out = {"cabin": _bin_means(t, np.where(inside, cabin, 0.0), bins, n)}
+
+    def means(x: np.ndarray) -> np.ndarray:  # NaN in an empty bin
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.bincount(bins, weights=x, minlength=n) / count
+
+    out = {"cabin": means(np.where(inside, cabin, 0.0))}
     for key, x in (("ambient", d.ambient_C), ("heater", d.heater_power_W), ("ac", d.ac_power_W)):
         x = zero if x is None else np.asarray(x, dtype=float)
-        m = _bin_means(t, x, bins, n)
+        m = means(x)
         ok = np.isfinite(m)
         grid = np.arange(n)
         out[key] = np.interp(grid, grid[ok], m[ok]) if not ok.all() else m
