@@ -227,10 +227,13 @@ class Claim:
         if self.staging is None:
             try:
                 self.lock_dir.mkdir(parents=True, exist_ok=True)
-                self.staging = Path(
-                    tempfile.mkdtemp(prefix=f".{self.key}{STAGE_TAG}{os.getpid()}-",
-                                     dir=self.lock_dir)
-                )  # fmt: skip
+                # the folder and its record together: an interrupt between the two would
+                # leave a staging folder that release() does not know of
+                with signals_blocked():
+                    self.staging = Path(
+                        tempfile.mkdtemp(prefix=f".{self.key}{STAGE_TAG}{os.getpid()}-",
+                                         dir=self.lock_dir)
+                    )  # fmt: skip
             except OSError as exc:
                 raise os_error(exc, self.lock_dir, "cannot create a staging folder") from None
         return self.staging

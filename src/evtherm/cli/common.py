@@ -152,11 +152,12 @@ def write_outputs(out: Path, writers: dict[str, Callable[[Path], None]]) -> None
     """Write every file into the claim's staging folder, then publish them together."""
     for c in outputs._CLAIMS:
         if c.folder == Path(out) and not c.published:
-            marker("writing")
-            c.write(writers)
-            return
-    claim = outputs.claim(str(out), True, list(writers))
-    marker("writing")
+            claim = c
+            break
+    else:
+        claim = outputs.claim(str(out), True, list(writers))
+    claim.stage()
+    marker("writing")  # the staging folder exists (docs/testing.md, "Interrupt tests")
     claim.write(writers)
 
 
