@@ -31,7 +31,10 @@ from numpy.typing import ArrayLike
 from .params import HVAC_COP_AMBIENT_RANGE_C, HvacParams
 from .thermal import exact_step
 
-__all__ = ["controller", "cop", "exact_step", "heater_cop", "ac_cop"]
+__all__ = [
+    "ac_cop", "controller", "cop", "exact_step", "heater_cop", "loop_controller", "loop_matrix",
+    "loop_step",
+]  # fmt: skip
 
 
 def cop(ambient_C: ArrayLike, cop_ref: float, cop_per_K: float, reference_C: float) -> np.ndarray:
@@ -86,3 +89,74 @@ def controller(hvac: HvacParams, cabin_C: ArrayLike, ambient_C: ArrayLike) -> di
         "tau_K_s": (ua * ambient + gains + to_cabin) / c_cab,
         "eta_per_s": np.full_like(cabin, ua / c_cab),
     }
+
+
+def loop_matrix(hvac: HvacParams) -> np.ndarray:
+    """``A`` of the two nodes (cabin, heater loop), ``dx/dt = A x + b``: ``[[-(UA + k)/C_cab,
+    k/C_cab], [k/C_loop, -k/C_loop]]`` [1/s]."""
+    ua, k = hvac.cabin_conductance_W_K, hvac.heater_core_conductance_W_K
+    c_cab, c_loop = hvac.cabin_heat_capacity_J_K, hvac.loop_heat_capacity_J_K
+    return np.array([[-(ua + k) / c_cab, k / c_cab], [k / c_loop, -k / c_loop]])
+
+
+def loop_controller(
+    hvac: HvacParams, cabin_C: ArrayLike, loop_C: ArrayLike, ambient_C: ArrayLike
+) -> dict:
+    """The climate control with the heater's coolant loop (``hvac.heater_loop = 1``).
+
+    The cabin's demand ``Q`` and the A/C as :func:`controller`; while ``Q > 0`` the heater
+    tracks the supply temperature ``T_sup = min(T_cab + Q/k, T_sup,max)``:
+    ``Q_h = min(max(k (T_loop - T_cab) + C_loop/tau_loop (T_sup - T_loop), 0)/(1 - f),
+    Q_h,max)``. Returns ``heater_W``, ``cooler_W``, ``electrical_W``, ``to_pack_W``,
+    ``supply_C``, ``core_W`` (heat from the loop into the cabin) and the rates
+    ``rate_cabin_K_s``, ``rate_loop_K_s`` of the two nodes. The compiled engine computes the
+    same in :func:`evtherm.engine.step.loop_terms`.
+    """
+    cabin = np.asarray(cabin_C, dtype=float)
+    loop = np.asarray(loop_C, dtype=float)
+    ambient = np.asarray(ambient_C, dtype=float)
+    ua, c_cab = hvac.cabin_conductance_W_K, hvac.cabin_heat_capacity_J_K
+    k, c_loop = hvac.heater_core_conductance_W_K, hvac.loop_heat_capacity_J_K
+    gains = hvac.solar_gain_W + hvac.internal_gain_W
+    f = hvac.heater_to_pack_fraction
+    want = (
+        ua * (cabin - ambient)
+        - gains
+        + c_cab / hvac.control_time_constant_s * (hvac.setpoint_C - cabin)
+    )
+    supply = np.minimum(cabin + np.maximum(want, 0.0) / k, hvac.loop_supply_max_C)
+    core = k * (loop - cabin)
+    ask = core + c_loop / hvac.loop_time_constant_s * (supply - loop)
+    inv_share = 1.0 / (1.0 - f) if f < 1.0 else 0.0
+    heater = np.where(want > 0.0, np.minimum(np.maximum(ask, 0.0) * inv_share,
+                                             hvac.heater_max_W), 0.0)  # fmt: skip
+    cooler = np.minimum(np.maximum(-want, 0.0), hvac.ac_max_W)
+    electrical = heater / heater_cop(hvac, ambient) + cooler / ac_cop(hvac, ambient)
+    return {
+        "heater_W": heater,
+        "cooler_W": cooler,
+        "electrical_W": electrical,
+        "to_pack_W": f * heater,
+        "supply_C": supply,
+        "core_W": core,
+        "rate_cabin_K_s": (ua * (ambient - cabin) + gains + core - cooler) / c_cab,
+        "rate_loop_K_s": ((1.0 - f) * heater - core) / c_loop,
+    }
+
+
+def loop_step(
+    hvac: HvacParams, cabin_C: float, loop_C: float, rates: ArrayLike, dt: float,
+    exact: bool = True,
+) -> np.ndarray:  # fmt: skip
+    """The two nodes after ``dt`` with their inputs held: ``x + dt phi(A dt) r``,
+    ``phi(M) = (e^M - I) M^-1`` through the eigenvectors of ``A`` (:func:`loop_matrix`),
+    ``r = (dT_cab/dt, dT_loop/dt)`` at the start; explicit Euler ``x + dt r`` when ``exact`` is
+    False. The compiled engine: :func:`evtherm.engine.step.loop_phi` and ``loop_step``."""
+    x = np.array([cabin_C, loop_C], dtype=float)
+    r = np.asarray(rates, dtype=float)
+    if not exact:
+        return x + dt * r
+    values, vectors = np.linalg.eig(loop_matrix(hvac) * dt)
+    weights = np.expm1(values) / values
+    phi = (vectors * weights) @ np.linalg.inv(vectors)
+    return x + dt * (phi @ r).real

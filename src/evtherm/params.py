@@ -369,6 +369,20 @@ class HvacParams:
 
     ``heater_to_pack_fraction`` also applies with the cabin off, to a drive's measured heater
     power (``evtherm validate --hvac logged``: the heat input of ``--heating-gain``).
+
+    ``heater_loop = 1`` (off by default) puts the heater's coolant loop between the heater and
+    the cabin (the BMW i3's PTC heater warms a water loop and its heater core warms the cabin
+    air): a second node of heat capacity ``loop_heat_capacity_J_K`` at ``T_loop``, coupled to
+    the cabin through the heater core's ``heater_core_conductance_W_K`` ``k``::
+
+        C_cab dT_cab/dt = UA_cab (T_amb - T_cab) + Q_solar + Q_internal + k (T_loop - T_cab) - Q_c
+        C_loop dT_loop/dt = (1 - f) Q_h - k (T_loop - T_cab)
+
+    The controller then asks the loop for the supply temperature that delivers the cabin's
+    demand ``Q`` (above), ``T_sup = min(T_cab + Q/k, loop_supply_max_C)``, and the heater
+    tracks it: ``Q_h = min(max(k (T_loop - T_cab) + C_loop/loop_time_constant_s (T_sup -
+    T_loop), 0)/(1 - f), heater_max_W)`` while ``Q > 0``, 0 otherwise. ``loop_initial_C``
+    (None: the ambient of the first row, a soaked car) is the loop's start.
     """
 
     enabled: float = 0.0
@@ -386,9 +400,22 @@ class HvacParams:
     ac_cop_at_25C: float = 2.5
     ac_cop_per_K: float = 0.0
     heater_to_pack_fraction: float = 0.0
+    heater_loop: float = 0.0
+    loop_heat_capacity_J_K: float = 20000.0
+    heater_core_conductance_W_K: float = 50.0
+    loop_supply_max_C: float = 70.0
+    loop_time_constant_s: float = 60.0
+    loop_initial_C: float | None = None
 
     def validate(self) -> None:
         _flag("hvac.enabled", self.enabled)
+        _flag("hvac.heater_loop", self.heater_loop)
+        _positive("hvac.loop_heat_capacity_J_K", self.loop_heat_capacity_J_K)
+        _positive("hvac.heater_core_conductance_W_K", self.heater_core_conductance_W_K)
+        _within("hvac.loop_supply_max_C", self.loop_supply_max_C, 0.0, 120.0)
+        _positive("hvac.loop_time_constant_s", self.loop_time_constant_s)
+        if self.loop_initial_C is not None:
+            _within("hvac.loop_initial_C", self.loop_initial_C, -80.0, 120.0)
         _within("hvac.setpoint_C", self.setpoint_C, 10.0, 35.0)
         _positive("hvac.cabin_heat_capacity_J_K", self.cabin_heat_capacity_J_K)
         _positive("hvac.cabin_conductance_W_K", self.cabin_conductance_W_K)
@@ -420,6 +447,13 @@ class HvacParams:
                 "hvac.heater_to_pack_fraction = 1: no heater heat would reach the cabin; "
                 "expected a value in [0, 1) with hvac.enabled = 1"
             )
+
+
+#: The heater loop's own keys (inert with ``hvac.heater_loop = 0``).
+HVAC_LOOP_KEYS = (
+    "loop_heat_capacity_J_K", "heater_core_conductance_W_K", "loop_supply_max_C",
+    "loop_time_constant_s", "loop_initial_C",
+)  # fmt: skip
 
 
 def _flag(where: str, value: float) -> None:
@@ -541,6 +575,8 @@ class Params:
             out |= {f"hvac.{f.name}" for f in fields(HvacParams)}
             if self.hvac.heater_to_pack_fraction != 0.0:
                 out.discard("hvac.heater_to_pack_fraction")
+        if not self.hvac.heater_loop:
+            out |= {f"hvac.{k}" for k in HVAC_LOOP_KEYS}
         return out
 
     def get(self, key: str) -> Any:

@@ -388,6 +388,8 @@ class _ColumnBuilder:
         }
         if params.hvac.enabled:
             columns["cabin_C"] = out[L.O_CABIN]
+            if params.hvac.heater_loop:
+                columns["heater_loop_C"] = out[L.O_LOOP]
         return columns
 
 
@@ -405,11 +407,13 @@ def _sound(out: np.ndarray, ambient: np.ndarray, sv, params: Params) -> bool:
     row."""
     if out.shape[1] == 0:
         return True
+    # the cabin and loop rows hold NaN when there is no cabin or loop (no column for the guard)
+    loop = params.hvac.enabled and params.hvac.heater_loop
+    rows = out if loop else out[: L.O_LOOP]
     if params.hvac.enabled:
-        parts = (out,)
+        parts = (rows,)
     else:
-        # the cabin row holds NaN when there is no cabin (no cabin_C column for the guard)
-        parts = (out[: L.O_CABIN], out[L.O_CABIN + 1 :])
+        parts = (rows[: L.O_CABIN], rows[L.O_CABIN + 1 :])
     values = [_parameter_scale(params), ambient.max(), ambient.min()]
     for part in parts:
         if part.size:

@@ -45,6 +45,7 @@ from .layout import (
     O_HVAC_ELEC,
     O_HVAC_HEAT,
     O_LIMIT,
+    O_LOOP,
     O_MODE,
     O_OCV,
     O_R_FACTOR,
@@ -571,6 +572,9 @@ def lanes_block(
                         rows_out[O_HVAC_ELEC, j] = 0.0
                         rows_out[O_HEAT_TO_PACK, j] = 0.0
                         rows_out[O_HVAC_HEAT, j] = 0.0
+                    # no heater loop in the lanes (src/evtherm/batch.py sends such runs to the
+                    # per-run kernel)
+                    rows_out[O_LOOP, j] = math.nan
         if n_active == 0:
             break
         distance_km = distance_step(distance_km, speed_all_d[j], dt)

@@ -225,6 +225,17 @@ P_HEATER_COP_SLOPE = _S.slot("P_HEATER_COP_SLOPE", "hvac.heater_cop_per_K")
 P_AC_COP = _S.slot("P_AC_COP", "hvac.ac_cop_at_25C")
 P_AC_COP_SLOPE = _S.slot("P_AC_COP_SLOPE", "hvac.ac_cop_per_K")
 P_TO_PACK = _S.slot("P_TO_PACK", "hvac.heater_to_pack_fraction", fast=False)
+#: the heater's coolant loop between the heater and the cabin (off unless hvac.heater_loop = 1)
+P_LOOP_ON = _S.slot("P_LOOP_ON", "hvac.heater_loop", fast=False)
+P_LOOP_C = _S.slot("P_LOOP_C", "hvac.loop_heat_capacity_J_K", fast=False)
+P_CORE_UA = _S.slot("P_CORE_UA", "hvac.heater_core_conductance_W_K", fast=False)
+P_SUPPLY_MAX = _S.slot("P_SUPPLY_MAX", "hvac.loop_supply_max_C")
+P_LOOP_TAU = _S.slot("P_LOOP_TAU", "hvac.loop_time_constant_s", fast=False)
+#: the loop's temperature at the start [C] (NaN: the ambient of the first row, a soaked car)
+P_LOOP_INITIAL = _S.slot(
+    "P_LOOP_INITIAL", "hvac.loop_initial_C",
+    derive=lambda p: math.nan if p.hvac.loop_initial_C is None else p.hvac.loop_initial_C,
+)  # fmt: skip
 #: the resistance against SOC (issue 11, item 1): ``battery.resistance_soc_factor`` as
 #: ``RSOC_POINTS`` fixed slots, its points then the last one repeated (no table: SOC 0, factor
 #: 1); P_RSOC_ON is 1 when the table is given
@@ -326,10 +337,12 @@ FAST_KEYS: dict[str, tuple[str, int | None]] = {
     K_CABIN, K_CAB_SETPOINT, K_CAB_UA, K_CAB_GAINS, K_CAB_C_OVER_TAU, K_INV_C_CAB,
     K_HEATER_MAX, K_AC_MAX, K_CAB_SHARE, K_INV_CAB_SHARE, K_TO_PACK, K_HEATER_COP,
     K_HEATER_COP_SLOPE, K_AC_COP, K_AC_COP_SLOPE, K_CAB_INITIAL,
-) = range(73)  # fmt: skip
+    K_LOOP, K_CORE_UA, K_INV_CORE_UA, K_SUPPLY_MAX, K_LOOP_C_OVER_TAU, K_INV_C_LOOP,
+    K_LOOP_INITIAL, K_A11, K_A12, K_A21, K_A22, K_DET_A,
+) = range(85)  # fmt: skip
 #: the resistance against SOC: on/off, then ``RSOC_POINTS`` SOC points, factors and slopes of
 #: the segment starting at each point (0 for the last and the repeated ones)
-K_RSOC_ON = 73
+K_RSOC_ON = 85
 K_RSOC_X0 = K_RSOC_ON + 1
 K_RSOC_F0 = K_RSOC_X0 + RSOC_POINTS
 K_RSOC_S0 = K_RSOC_F0 + RSOC_POINTS
@@ -343,9 +356,9 @@ N_CONSTANTS = K_RSOC_S0 + RSOC_POINTS
 (
     O_CURRENT, O_VOLTAGE, O_OCV, O_TEMPERATURE, O_SOC, O_CHARGE, O_ENERGY, O_DISTANCE,
     O_BTMS_HEAT, O_BTMS_ELEC, O_MODE, O_ETA, O_FORCE, O_R_FACTOR, O_AIR_DENSITY, O_LIMIT,
-    O_CABIN, O_HVAC_ELEC, O_HEAT_TO_PACK, O_HVAC_HEAT,
-) = range(20)  # fmt: skip
-N_OUTPUTS = 20
+    O_CABIN, O_HVAC_ELEC, O_HEAT_TO_PACK, O_HVAC_HEAT, O_LOOP,
+) = range(21)  # fmt: skip
+N_OUTPUTS = 21
 
 #: Entries of the per-run summary vector accumulated inside the loop (O(1) memory per run).
 (
@@ -365,9 +378,9 @@ N_SUMMARY = 36
     X_VOLTAGE, X_OCV, X_TAU, X_ETA, X_SPEED, X_STARTED, X_STATUS, X_INFEASIBLE_COUNT,
     X_ETA_NEG_COUNT, X_STEPS, X_BTMS_ELEC, X_TIME_S, X_R_FACTOR, X_LIMIT,
     X_PREV_AMBIENT, X_PREV_GRADE, X_PREV_WIND, X_PREV_POWER, X_PREV_BTMS,
-    X_CABIN, X_CAB_TAU, X_CAB_ETA, X_HVAC_ELEC,
-) = range(30)  # fmt: skip
-N_STATE = 30
+    X_CABIN, X_CAB_TAU, X_CAB_ETA, X_HVAC_ELEC, X_LOOP,
+) = range(31)  # fmt: skip
+N_STATE = 31
 
 #: Layout of the online configuration vector: run constants, then flags.
 C_CONSTANTS = 0

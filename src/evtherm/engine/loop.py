@@ -21,6 +21,8 @@ from .layout import (
     K_CUTOFF_V,
     K_HEAT_ON,
     K_I_CUTOFF,
+    K_LOOP,
+    K_LOOP_INITIAL,
     K_RESPONSIVE,
     K_ROAD,
     K_SOC_FLOOR,
@@ -45,6 +47,7 @@ from .layout import (
     O_HVAC_ELEC,
     O_HVAC_HEAT,
     O_LIMIT,
+    O_LOOP,
     O_MODE,
     O_OCV,
     O_R_FACTOR,
@@ -102,6 +105,9 @@ from .step import (
     cabin_terms,
     distance_step,
     interp_offset,
+    loop_phi,
+    loop_step,
+    loop_terms,
     phi,
     row,
     run_constants,
@@ -152,6 +158,11 @@ def run(
     cabin_C = c[K_CAB_INITIAL]
     if cabin and not cabin_C == cabin_C:
         cabin_C = ambient_C[0]
+    # the heater's coolant loop between the heater and the cabin, soaked alike unless set
+    heater_loop = c[K_LOOP] != 0.0
+    loop_C = c[K_LOOP_INITIAL]
+    if heater_loop and not loop_C == loop_C:
+        loop_C = ambient_C[0]
     hvac_elec = 0.0
     to_pack = 0.0
     hvac_heat = 0.0
@@ -209,7 +220,14 @@ def run(
         pressure = pressure_Pa[j * pressure_stride]
         extra = extra_W[j * extra_stride]
         heat = heat_W[j * heat_stride]
-        if cabin:
+        if heater_loop:
+            hvac_elec, to_pack, heater, cooler, cab_tau, cab_eta = loop_terms(
+                c, 1, 0, cabin_C, loop_C, ambient
+            )
+            hvac_heat = heater - cooler
+            extra = extra + hvac_elec
+            heat = heat + to_pack
+        elif cabin:
             hvac_elec, to_pack, heater, cooler, cab_tau, cab_eta = cabin_terms(
                 c, 1, 0, cabin_C, ambient
             )
@@ -255,6 +273,7 @@ def run(
             out[O_HVAC_ELEC][j] = hvac_elec
             out[O_HEAT_TO_PACK][j] = heat
             out[O_HVAC_HEAT][j] = hvac_heat
+            out[O_LOOP][j] = loop_C if heater_loop else math.nan
         # the summary of the rows written so far
         if j == 0:
             summary[S_TIME_FIRST] = t_j
@@ -322,7 +341,12 @@ def run(
             phi(-eta * dt) if exact else 1.0, soc_per_As,
         )  # fmt: skip
         distance_km = distance_step(distance_km, speed, dt)
-        if cabin:
+        if heater_loop:
+            # the two nodes' exact step; cab_tau, cab_eta hold their rates at t_j here
+            alpha, beta = loop_phi(c, 1, 0, dt, exact)
+            cabin_C, loop_C = loop_step(c, 1, 0, cabin_C, loop_C, cab_tau, cab_eta, dt, alpha,
+                                        beta)  # fmt: skip
+        elif cabin:
             cabin_C = cabin_step(cabin_C, cab_tau, cab_eta, dt, exact)
 
     summary[S_ROWS] = rows

@@ -18,6 +18,8 @@ from .layout import (
     K_CABIN,
     K_CUTOFF_V,
     K_I0,
+    K_LOOP,
+    K_LOOP_INITIAL,
     K_RESPONSIVE,
     K_SOC_FLOOR,
     K_SOC_PER_AS,
@@ -36,6 +38,7 @@ from .layout import (
     X_HVAC_ELEC,
     X_INFEASIBLE_COUNT,
     X_LIMIT,
+    X_LOOP,
     X_MODE,
     X_OCV,
     X_PREV_AMBIENT,
@@ -61,6 +64,9 @@ from .step import (
     cabin_terms,
     distance_step,
     interp_offset,
+    loop_phi,
+    loop_step,
+    loop_terms,
     phi,
     row,
 )
@@ -129,6 +135,8 @@ def online_step(state, config, ocv_table_V, value, ambient_C, dt_s, grade, wind_
         # the cabin (issue 12): its start, soaked at the first ambient unless set
         cabin0 = config[C_CONSTANTS + K_CAB_INITIAL]
         state[X_CABIN] = cabin0 if cabin0 == cabin0 else ambient_C
+        loop0 = config[C_CONSTANTS + K_LOOP_INITIAL]
+        state[X_LOOP] = loop0 if loop0 == loop0 else ambient_C
     if interval and started:
         # the row of the interval [t_{k-1}, t_k] just ended: the state and inputs of sample
         # k-1 with the interval's mean speed and acceleration (vehicle.step_motion), then
@@ -194,7 +202,16 @@ def _advance_state(state, config, dt, exact, speed):
     state[X_SOC] = soc
     state[X_DISTANCE_KM] = distance_step(state[X_DISTANCE_KM], speed, dt)
     state[X_TIME_S] += dt
-    if config[C_CONSTANTS + K_CABIN] != 0.0:
+    if config[C_CONSTANTS + K_LOOP] != 0.0:
+        # the heater loop: X_CAB_TAU, X_CAB_ETA hold the two nodes' rates at the row
+        alpha, beta = loop_phi(config, 1, C_CONSTANTS, dt, exact)
+        cabin_C, loop_C = loop_step(
+            config, 1, C_CONSTANTS, state[X_CABIN], state[X_LOOP], state[X_CAB_TAU],
+            state[X_CAB_ETA], dt, alpha, beta,
+        )  # fmt: skip
+        state[X_CABIN] = cabin_C
+        state[X_LOOP] = loop_C
+    elif config[C_CONSTANTS + K_CABIN] != 0.0:
         state[X_CABIN] = cabin_step(state[X_CABIN], state[X_CAB_TAU], state[X_CAB_ETA], dt, exact)
 
 
@@ -208,7 +225,16 @@ def _row_into(state, config, ocv_table_V, speed, accel, value, ambient_C, grade,
     u_curve = interp_offset(ocv_table_V, 0, ocv_table_V.shape[0], soc)
     extra = power_W
     heat = 0.0
-    if config[C_CONSTANTS + K_CABIN] != 0.0:
+    if config[C_CONSTANTS + K_LOOP] != 0.0:
+        hvac_elec, to_pack, _heater, _cooler, cab_tau, cab_eta = loop_terms(
+            config, 1, C_CONSTANTS, state[X_CABIN], state[X_LOOP], ambient_C
+        )
+        extra = extra + hvac_elec
+        heat = to_pack
+        state[X_CAB_TAU] = cab_tau
+        state[X_CAB_ETA] = cab_eta
+        state[X_HVAC_ELEC] = hvac_elec
+    elif config[C_CONSTANTS + K_CABIN] != 0.0:
         hvac_elec, to_pack, _heater, _cooler, cab_tau, cab_eta = cabin_terms(
             config, 1, C_CONSTANTS, state[X_CABIN], ambient_C
         )

@@ -53,6 +53,10 @@ from ..constants import (
     SECONDS_PER_HOUR,
 )
 from .layout import (
+    K_A11,
+    K_A12,
+    K_A21,
+    K_A22,
     K_AC_COP,
     K_AC_COP_SLOPE,
     K_AC_MAX,
@@ -73,7 +77,9 @@ from .layout import (
     K_COOL_OFF,
     K_COOL_ON,
     K_COOL_W,
+    K_CORE_UA,
     K_CUTOFF_V,
+    K_DET_A,
     K_DISCHARGE_COLD,
     K_DISCHARGE_FLOOR,
     K_DISCHARGE_TAPER,
@@ -95,8 +101,10 @@ from .layout import (
     K_INERTIA,
     K_INV_AIR_DENSITY,
     K_INV_C_CAB,
+    K_INV_C_LOOP,
     K_INV_C_THERM,
     K_INV_CAB_SHARE,
+    K_INV_CORE_UA,
     K_INV_EFF_DRIVE,
     K_INV_EFF_REGEN,
     K_INV_T_REF,
@@ -105,6 +113,9 @@ from .layout import (
     K_LOAD_A,
     K_LOAD_B,
     K_LOAD_C,
+    K_LOOP,
+    K_LOOP_C_OVER_TAU,
+    K_LOOP_INITIAL,
     K_LOSS_C0,
     K_LOSS_C1,
     K_LOSS_C2,
@@ -123,6 +134,7 @@ from .layout import (
     K_SOC_FLOOR,
     K_SOC_PER_AS,
     K_SOC_TARGET,
+    K_SUPPLY_MAX,
     K_T_REF,
     K_TO_PACK,
     K_UA,
@@ -157,6 +169,7 @@ from .layout import (
     P_COOL_W,
     P_COP_COOL,
     P_COP_HEAT,
+    P_CORE_UA,
     P_CUTOFF_V,
     P_DISCHARGE_COLD_FRACTION,
     P_DISCHARGE_FLOOR_FRACTION,
@@ -173,6 +186,10 @@ from .layout import (
     P_I_CUTOFF,
     P_LIMIT_COLD,
     P_LIMIT_WARM,
+    P_LOOP_C,
+    P_LOOP_INITIAL,
+    P_LOOP_ON,
+    P_LOOP_TAU,
     P_OCV_SHIFT,
     P_Q0,
     P_R_BATTERY,
@@ -182,6 +199,7 @@ from .layout import (
     P_RSOC_X0,
     P_SOC_FLOOR,
     P_SOC_TARGET,
+    P_SUPPLY_MAX,
     P_T_COOLANT,
     P_T_REF,
     P_TO_PACK,
@@ -226,6 +244,7 @@ STEP_FUNCTIONS = (
     "discharge_limit", "current_at_power", "limit_current", "below_cutoff", "responsive_terms",
     # the cabin and its climate control (issue 12)
     "hvac_cop", "cabin_terms", "cabin_eta", "cabin_phi", "cabin_step",
+    "cabin_demand", "hvac_power", "loop_terms", "loop_phi", "loop_step",
 )  # fmt: skip
 #: Ambient range over which the COP lines are evaluated [C] (params.HVAC_COP_AMBIENT_RANGE_C).
 COP_AMBIENT_LOW_C = -40.0
@@ -681,6 +700,33 @@ def hvac_cop(ambient_C, cop_ref, cop_per_K, reference_C):
     return cop_ref + cop_per_K * (t - reference_C)
 
 
+def cabin_demand(c, stride, lane, cabin_C, ambient_C):
+    """``(Q [W], Q_c [W])``: the heat the controller asks into the cabin,
+    ``Q = UA (T_cab - T_amb) - gains + C/tau (T_set - T_cab)``, and the A/C's share of it,
+    ``Q_c = min(max(-Q, 0), Q_c,max)`` (heat removed). Used by :func:`cabin_terms` and
+    :func:`loop_terms`."""
+    want = (
+        c[K_CAB_UA * stride + lane] * (cabin_C - ambient_C)
+        - c[K_CAB_GAINS * stride + lane]
+        + c[K_CAB_C_OVER_TAU * stride + lane] * (c[K_CAB_SETPOINT * stride + lane] - cabin_C)
+    )
+    cooler = min_of(max_of(-want, 0.0), c[K_AC_MAX * stride + lane])
+    return want, cooler
+
+
+def hvac_power(c, stride, lane, heater, cooler, ambient_C):
+    """Electrical power of the climate control [W]: ``Q_h/COP_h(T_amb) + Q_c/COP_c(T_amb)``."""
+    cop_h = hvac_cop(ambient_C, c[K_HEATER_COP * stride + lane],
+                     c[K_HEATER_COP_SLOPE * stride + lane], 0.0)  # fmt: skip
+    cop_c = hvac_cop(ambient_C, c[K_AC_COP * stride + lane], c[K_AC_COP_SLOPE * stride + lane],
+                     25.0)  # fmt: skip
+    # the controller heats or cools, never both (the other is 0): one division serves both
+    # (Q_h/COP_h + 0/COP_c is Q_h/COP_h, and the other way round, to the bit but a zero's sign)
+    cooling = cooler > 0.0
+    elec = (cooler if cooling else heater) / (cop_c if cooling else cop_h)
+    return elec
+
+
 def cabin_terms(c, stride, lane, cabin_C, ambient_C):
     """The climate control of a row, from the cabin temperature at ``t_j``, held over the step.
 
@@ -694,24 +740,12 @@ def cabin_terms(c, stride, lane, cabin_C, ambient_C):
     """
     ua = c[K_CAB_UA * stride + lane]
     gains = c[K_CAB_GAINS * stride + lane]
-    want = (
-        ua * (cabin_C - ambient_C)
-        - gains
-        + c[K_CAB_C_OVER_TAU * stride + lane] * (c[K_CAB_SETPOINT * stride + lane] - cabin_C)
-    )
+    want, cooler = cabin_demand(c, stride, lane, cabin_C, ambient_C)
     # min_of/max_of: Python's min/max as selects (the lock-step lanes vectorise them)
     heater = min_of(
         max_of(want, 0.0) * c[K_INV_CAB_SHARE * stride + lane], c[K_HEATER_MAX * stride + lane]
     )
-    cooler = min_of(max_of(-want, 0.0), c[K_AC_MAX * stride + lane])
-    cop_h = hvac_cop(ambient_C, c[K_HEATER_COP * stride + lane],
-                     c[K_HEATER_COP_SLOPE * stride + lane], 0.0)  # fmt: skip
-    cop_c = hvac_cop(ambient_C, c[K_AC_COP * stride + lane], c[K_AC_COP_SLOPE * stride + lane],
-                     25.0)  # fmt: skip
-    # the controller heats or cools, never both (the other is 0): one division serves both
-    # (Q_h/COP_h + 0/COP_c is Q_h/COP_h, and the other way round, to the bit but a zero's sign)
-    cooling = cooler > 0.0
-    elec = (cooler if cooling else heater) / (cop_c if cooling else cop_h)
+    elec = hvac_power(c, stride, lane, heater, cooler, ambient_C)
     to_pack = c[K_TO_PACK * stride + lane] * heater
     into_cabin = c[K_CAB_SHARE * stride + lane] * heater - cooler
     tau = (ua * ambient_C + gains + into_cabin) * c[K_INV_C_CAB * stride + lane]
@@ -735,6 +769,88 @@ def cabin_step(cabin_C, tau, eta, dt, exact):
     the exact step (:func:`temperature_step` with :func:`phi`, as the pack's Eq. 16), or
     explicit Euler when the run's integrator is (``exact`` False)."""
     return temperature_step(cabin_C, tau, eta, dt, cabin_phi(eta, dt, exact))
+
+
+def loop_terms(c, stride, lane, cabin_C, loop_C, ambient_C):
+    """The climate control of a row with the heater's coolant loop (``hvac.heater_loop``).
+
+    The cabin's demand ``Q`` and the A/C as :func:`cabin_terms` (:func:`cabin_demand`). The
+    heater heats the loop, the loop the cabin through the heater core (conductance ``k``).
+    While ``Q > 0`` the controller asks the loop for the supply temperature that delivers it,
+    ``T_sup = min(T_cab + Q/k, T_sup,max)``, and the heater tracks it with time constant
+    ``tau_loop``: ``Q_h = min(max(k (T_loop - T_cab) + C_loop/tau_loop (T_sup - T_loop),
+    0)/(1 - f), Q_h,max)``; ``Q_h = 0`` while ``Q <= 0``. The pack gets ``f Q_h``, the loop
+    ``(1 - f) Q_h``. Held over the step, the two nodes follow ``dx/dt = A x + b`` with ``A`` a
+    run constant (:func:`loop_phi`, :func:`loop_step`).
+
+    Returns ``(hvac_elec_W, heat_to_pack_W, heater_W, cooler_W, rate_cabin [K/s],
+    rate_loop [K/s])``, the rates ``dT/dt`` of the two nodes at ``t_j``.
+    Twin: :func:`evtherm.cabin.loop_controller`.
+    """
+    want, cooler = cabin_demand(c, stride, lane, cabin_C, ambient_C)
+    k = c[K_CORE_UA * stride + lane]
+    supply = min_of(cabin_C + max_of(want, 0.0) * c[K_INV_CORE_UA * stride + lane],
+                    c[K_SUPPLY_MAX * stride + lane])  # fmt: skip
+    core = k * (loop_C - cabin_C)
+    ask = core + c[K_LOOP_C_OVER_TAU * stride + lane] * (supply - loop_C)
+    tracking = min_of(
+        max_of(ask, 0.0) * c[K_INV_CAB_SHARE * stride + lane], c[K_HEATER_MAX * stride + lane]
+    )
+    heater = tracking if want > 0.0 else 0.0
+    elec = hvac_power(c, stride, lane, heater, cooler, ambient_C)
+    to_pack = c[K_TO_PACK * stride + lane] * heater
+    into_loop = c[K_CAB_SHARE * stride + lane] * heater
+    rate_cabin = (
+        c[K_CAB_UA * stride + lane] * (ambient_C - cabin_C)
+        + c[K_CAB_GAINS * stride + lane]
+        + core
+        - cooler
+    ) * c[K_INV_C_CAB * stride + lane]
+    rate_loop = (into_loop - core) * c[K_INV_C_LOOP * stride + lane]
+    return elec, to_pack, heater, cooler, rate_cabin, rate_loop
+
+
+def loop_phi(c, stride, lane, dt, exact):
+    """``(alpha, beta)`` of ``Phi = phi(A dt) = alpha I + beta A dt``, ``phi(x) = expm1(x)/x``
+    of the two nodes' matrix ``A`` (a run constant), so that :func:`loop_step` is the exact
+    step of ``dx/dt = A x + b`` with ``b`` held; ``(1, 0)``: explicit Euler (``exact`` False).
+
+    ``A = [[-(UA + k)/C_cab, k/C_cab], [k/C_loop, -k/C_loop]]`` has two distinct negative
+    eigenvalues ``l1 > l2`` (``UA, k > 0``). Newton's form of the interpolation of ``phi`` at
+    them: ``Phi = phi(l2) I + phi[l1, l2] (M - l2 I)``, ``M = A dt``. ``l2 = m - h`` from the
+    half trace ``m`` and ``h = dt sqrt(((a11 - a22)/2)^2 + a12 a21)`` (no cancellation), ``l1
+    = det(M)/l2`` (``det(A) = UA k/(C_cab C_loop)``, a product of positive terms). The divided
+    difference loses ``eps/(l1 - l2)`` relative, but multiplies ``M - l2 I``, whose size is
+    that of ``l1 - l2``: the step keeps full precision. ``l1 = l2`` is out of reach for
+    ``k > 0`` (``h >= dt k/sqrt(C_cab C_loop)``); at ``h = 0`` (underflow) ``phi' = 1/2``.
+    """
+    a11 = c[K_A11 * stride + lane]
+    a22 = c[K_A22 * stride + lane]
+    half_gap = 0.5 * (a11 - a22)
+    h = dt * math.sqrt(half_gap * half_gap + c[K_A12 * stride + lane] * c[K_A21 * stride + lane])
+    m = 0.5 * (a11 + a22) * dt
+    l2 = m - h
+    l1 = c[K_DET_A * stride + lane] * dt * dt / l2
+    p1 = phi(l1)
+    p2 = phi(l2)
+    gap = 2.0 * h
+    distinct = gap > 0.0
+    divided = (p1 - p2) / (gap if distinct else 1.0)
+    beta = divided if distinct else 0.5
+    alpha = p2 - beta * l2
+    return (alpha if exact else 1.0), (beta if exact else 0.0)
+
+
+def loop_step(c, stride, lane, cabin_C, loop_C, rate_cabin, rate_loop, dt, alpha, beta):
+    """The two nodes after ``dt``: ``x + dt Phi r = x + dt (alpha r + beta dt A r)`` with
+    ``r = A x + b`` the rates at ``t_j`` (:func:`loop_terms`) and ``(alpha, beta)`` of
+    :func:`loop_phi`. Returns ``(cabin_C, loop_C)``."""
+    ar_cabin = c[K_A11 * stride + lane] * rate_cabin + c[K_A12 * stride + lane] * rate_loop
+    ar_loop = c[K_A21 * stride + lane] * rate_cabin + c[K_A22 * stride + lane] * rate_loop
+    bdt = beta * dt
+    new_cabin = cabin_C + dt * (alpha * rate_cabin + bdt * ar_cabin)
+    new_loop = loop_C + dt * (alpha * rate_loop + bdt * ar_loop)
+    return new_cabin, new_loop
 
 
 # --------------------------------------------------------------------------------------------
@@ -844,6 +960,23 @@ def run_constants(scalars, vehicle, c, stride, lane):
     c[K_AC_COP * stride + lane] = scalars[P_AC_COP]
     c[K_AC_COP_SLOPE * stride + lane] = scalars[P_AC_COP_SLOPE]
     c[K_CAB_INITIAL * stride + lane] = scalars[P_CAB_INITIAL]
+    # the heater's coolant loop (a second node between the heater and the cabin)
+    c_cab = scalars[P_CAB_C]
+    c_loop = scalars[P_LOOP_C]
+    ua_cab = scalars[P_CAB_UA]
+    k_core = scalars[P_CORE_UA]
+    c[K_LOOP * stride + lane] = 1.0 if cabin and scalars[P_LOOP_ON] != 0.0 else 0.0
+    c[K_CORE_UA * stride + lane] = k_core
+    c[K_INV_CORE_UA * stride + lane] = 1.0 / k_core
+    c[K_SUPPLY_MAX * stride + lane] = scalars[P_SUPPLY_MAX]
+    c[K_LOOP_C_OVER_TAU * stride + lane] = c_loop / scalars[P_LOOP_TAU]
+    c[K_INV_C_LOOP * stride + lane] = 1.0 / c_loop
+    c[K_LOOP_INITIAL * stride + lane] = scalars[P_LOOP_INITIAL]
+    c[K_A11 * stride + lane] = -(ua_cab + k_core) / c_cab
+    c[K_A12 * stride + lane] = k_core / c_cab
+    c[K_A21 * stride + lane] = k_core / c_loop
+    c[K_A22 * stride + lane] = -k_core / c_loop
+    c[K_DET_A * stride + lane] = ua_cab * k_core / (c_cab * c_loop)
 
 
 def responsive_terms(scalars, vehicle):
