@@ -75,6 +75,7 @@ CHANNELS = {
     "pack": "Battery Temperature",
     "current": "Battery Current",
     "speed": "Velocity",
+    "core": "Coolant Temperature Heatercore",
 }
 
 
@@ -242,6 +243,183 @@ def fit_controller(trips, c_cab, ua, q_int, share, setpoint, q_max):
 
     sol = least_squares(res, [3.0], bounds=([0.05], [100.0]))
     return float(sol.x[0] * 100.0)
+
+
+# ------------------------------------------------------------------------------------------
+# 6. the heater's coolant loop: a second node between the heater and the cabin
+#    C_cab dT/dt = UA (T_amb - T) + Q_int + k (T_L - T) - COP_c P_ac
+#    C_L dT_L/dt = (1 - f) P_heater - k (T_L - T)
+#    (the logged heater power drives it: C_L and k from the heater-core coolant temperature
+#    and the cabin sensor of the winter fit trips; C_cab, UA, Q_int kept from step 2 unless
+#    --loop-cabin-free)
+# ------------------------------------------------------------------------------------------
+def two_node_maps(c_cab, ua, q_int, c_loop, k, dt=DT_S):
+    """``(E, G)`` of the exact step ``x_{n+1} = E x_n + G u_n`` (``u`` held over the step),
+    ``dx/dt = A x + u``: ``E = exp(A dt)``, ``G = int_0^dt exp(A s) ds`` from the exponential
+    of the block matrix ``[[A, I], [0, 0]] dt`` (scipy; no package code)."""
+    from scipy.linalg import expm
+
+    a = np.array([[-(ua + k) / c_cab, k / c_cab], [k / c_loop, -k / c_loop]])
+    block = np.zeros((4, 4))
+    block[:2, :2] = a * dt
+    block[:2, 2:] = np.eye(2) * dt
+    big = expm(block)
+    return big[:2, :2], big[:2, 2:]
+
+
+def loop_path(d, c_cab, ua, q_int, c_loop, k, share, start=0, cop_ac=0.0, q_solar=0.0):
+    """Cabin and loop temperature driven by the logged heater power, from the logged cabin
+    and heater-core temperatures at ``start``."""
+    e, g = two_node_maps(c_cab, ua, q_int, c_loop, k)
+    e00, e01, e10, e11 = (float(v) for v in e.ravel())
+    g00, g01, g10, g11 = (float(v) for v in g.ravel())
+    amb = d["ambient"][start:]
+    u_cab = (ua * amb + q_int + q_solar - cop_ac * d["ac_W"][start:]) / c_cab
+    u_loop = share * d["heater_W"][start:] / c_loop
+    n = len(amb)
+    cab = np.empty(n)
+    loop = np.empty(n)
+    x0, x1 = float(d["cabin"][start]), float(d["core"][start])
+    for j in range(n):
+        cab[j], loop[j] = x0, x1
+        a0, a1 = float(u_cab[j]), float(u_loop[j])
+        x0, x1 = (
+            e00 * x0 + e01 * x1 + g00 * a0 + g01 * a1,
+            e10 * x0 + e11 * x1 + g10 * a0 + g11 * a1,
+        )
+    return cab, loop
+
+
+def inside_sensor(values):
+    return (values > SENSOR_FLOOR_C + 0.05) & (values < SENSOR_CEILING_C - 0.05)
+
+
+def fit_winter_loop(trips, fraction, cabin, free_cabin=False):
+    """``C_L``, ``k`` (and with ``free_cabin`` ``C_cab``, ``UA``, ``Q_int``) on the cabin
+    sensor (inside its range) and the heater-core temperature of the winter fit trips, each
+    trip from its first sample (the core is logged from the start)."""
+    c_cab0, ua0, q_int0 = cabin
+
+    def unpack(x):
+        if free_cabin:
+            return x[2] * 1e5, x[3] * 100.0, x[4] * 100.0, x[0] * 1e4, x[1] * 10.0
+        return c_cab0, ua0, q_int0, x[0] * 1e4, x[1] * 10.0
+
+    def res(x):
+        c_cab, ua, q_int, c_loop, k = unpack(x)
+        parts = []
+        for d in trips:
+            cab, loop = loop_path(d, c_cab, ua, q_int, c_loop, k, 1.0 - fraction)
+            ok = inside_sensor(d["cabin"])
+            parts += [(cab - d["cabin"])[ok], loop - d["core"]]
+        return np.concatenate(parts)
+
+    x0 = [2.0, 5.0] + ([c_cab0 / 1e5, ua0 / 100.0, q_int0 / 100.0] if free_cabin else [])
+    lo = [0.1, 0.5] + ([0.1, 0.1, 0.0] if free_cabin else [])
+    hi = [20.0, 100.0] + ([50.0, 20.0, 10.0] if free_cabin else [])
+    sol = least_squares(res, x0, bounds=(lo, hi), x_scale="jac")
+    return unpack(sol.x)
+
+
+def loop_controlled(d, cab_p, c_loop, k, share, setpoint, tau_ctrl, tau_loop, supply_max,
+                    q_max, start=0):  # fmt: skip
+    """The model mode with the loop: the heater tracks the supply temperature
+    ``min(T + Q/k, T_sup,max)`` of the cabin's demand ``Q`` (see evtherm.params.HvacParams),
+    held over each 5 s step; written out here (no package code)."""
+    c_cab, ua, q_int = cab_p
+    e, g = two_node_maps(c_cab, ua, q_int, c_loop, k)
+    e00, e01, e10, e11 = (float(v) for v in e.ravel())
+    g00, g01, g10, g11 = (float(v) for v in g.ravel())
+    amb = d["ambient"][start:]
+    n = len(amb)
+    cab, loop, heater = np.empty(n), np.empty(n), np.empty(n)
+    x0, x1 = float(d["cabin"][start]), float(d["core"][start])
+    gain_ctrl, gain_loop = c_cab / tau_ctrl, c_loop / tau_loop
+    for j in range(n):
+        a = float(amb[j])
+        want = ua * (x0 - a) - q_int + gain_ctrl * (setpoint - x0)
+        supply = min(x0 + max(want, 0.0) / k, supply_max)
+        ask = k * (x1 - x0) + gain_loop * (supply - x1)
+        q_h = min(max(ask, 0.0) / share, q_max) if want > 0.0 else 0.0
+        cab[j], loop[j], heater[j] = x0, x1, q_h
+        u0 = (ua * a + q_int) / c_cab
+        u1 = share * q_h / c_loop
+        x0, x1 = (
+            e00 * x0 + e01 * x1 + g00 * u0 + g01 * u1,
+            e10 * x0 + e11 * x1 + g10 * u0 + g11 * u1,
+        )
+    return cab, loop, heater
+
+
+def fit_loop_controller(trips, cab_p, c_loop, k, share, setpoint, q_max):
+    """``tau_ctrl``, ``tau_loop`` and ``T_sup,max``: modelled heater power against the logged
+    one (kW) on the winter fit trips."""
+
+    def res(x):
+        parts = []
+        for d in trips:
+            _, _, heater = loop_controlled(
+                d, cab_p, c_loop, k, share, setpoint, x[0] * 100.0, x[1] * 100.0, x[2] * 10.0,
+                q_max,
+            )  # fmt: skip
+            parts.append((heater - d["heater_W"]) / 1000.0)
+        return np.concatenate(parts)
+
+    sol = least_squares(res, [1.5, 1.0, 6.5], bounds=([0.05, 0.05, 3.0], [50.0, 50.0, 10.0]),
+                        x_scale="jac")  # fmt: skip
+    return float(sol.x[0] * 100.0), float(sol.x[1] * 100.0), float(sol.x[2] * 10.0)
+
+
+def fit_loop_all(winter, fit, free_cabin=False):
+    f = fit["heater_to_pack_fraction"]
+    cabin = (fit["cabin_heat_capacity_J_K"], fit["cabin_conductance_W_K"],
+             fit["cabin_internal_gain_W"])  # fmt: skip
+    c_cab, ua, q_int, c_loop, k = fit_winter_loop(winter, f, cabin, free_cabin)
+    tau_c, tau_l, supply = fit_loop_controller(
+        winter, (c_cab, ua, q_int), c_loop, k, 1.0 - f, fit["setpoint_tracked_C"],
+        fit["heater_max_W"],
+    )  # fmt: skip
+    return {
+        "loop_cabin_heat_capacity_J_K": c_cab,
+        "loop_cabin_conductance_W_K": ua,
+        "loop_cabin_internal_gain_W": q_int,
+        "loop_heat_capacity_J_K": c_loop,
+        "heater_core_conductance_W_K": k,
+        "loop_control_time_constant_s": tau_c,
+        "loop_time_constant_s": tau_l,
+        "loop_supply_max_C": supply,
+    }
+
+
+def evaluate_loop(fit, loop_fit, trips):
+    rows = []
+    f = fit["heater_to_pack_fraction"]
+    cab_p = (loop_fit["loop_cabin_heat_capacity_J_K"], loop_fit["loop_cabin_conductance_W_K"],
+             loop_fit["loop_cabin_internal_gain_W"])  # fmt: skip
+    c_loop, k = loop_fit["loop_heat_capacity_J_K"], loop_fit["heater_core_conductance_W_K"]
+    for d in trips:
+        ok = inside_sensor(d["cabin"])
+        cab_l, loop_l = loop_path(d, *cab_p, c_loop, k, 1.0 - f)
+        cab, loop, heater = loop_controlled(
+            d, cab_p, c_loop, k, 1.0 - f, fit["setpoint_tracked_C"],
+            loop_fit["loop_control_time_constant_s"], loop_fit["loop_time_constant_s"],
+            loop_fit["loop_supply_max_C"], fit["heater_max_W"],
+        )  # fmt: skip
+        mean_heater = float(np.mean(d["heater_W"]))
+        rows.append(
+            {
+                "trip": d["name"],
+                "cabin_rmse_logged_C": rmse(cab_l[ok], d["cabin"][ok]),
+                "core_rmse_logged_C": rmse(loop_l, d["core"]),
+                "cabin_rmse_model_C": rmse(cab[ok], d["cabin"][ok]),
+                "core_rmse_model_C": rmse(loop, d["core"]),
+                "heater_rmse_pct_of_mean": 100 * rmse(heater, d["heater_W"]) / mean_heater,
+                "heater_energy_error_pct": 100
+                * (np.sum(heater) - np.sum(d["heater_W"]))
+                / np.sum(d["heater_W"]),
+            }
+        )
+    return rows
 
 
 # ------------------------------------------------------------------------------------------

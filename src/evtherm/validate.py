@@ -26,6 +26,7 @@ nothing measured later in the drive enters the prediction. The metrics of the co
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,7 +56,9 @@ LOGGED_CHILLER_COP = 1e12
 #: Climate-control modes of :func:`validate_drive` (issue 12).
 HVAC_MODES = ("logged", "model")
 #: Metrics of the modelled climate control (``hvac="model"``).
-HVAC_METRIC_KEYS = ("cabin_rmse_C", "heater_rmse_pct_of_mean", "hvac_energy_error_pct")
+HVAC_METRIC_KEYS = (
+    "cabin_rmse_C", "heater_rmse_pct_of_mean", "hvac_energy_error_pct", "heater_core_rmse_C",
+)  # fmt: skip
 
 
 @dataclass
@@ -149,6 +152,12 @@ def validate_drive(
             if first <= low and d.ambient_C is not None:
                 first = min(first, float(d.ambient_C[0]))
             values["hvac.cabin_initial_C"] = first
+        if params.hvac.heater_loop and d.heater_core_C is not None:
+            # the heater loop starts at the logged heater-core coolant temperature (a loop
+            # still warm from an earlier trip); a soaked car otherwise (the first ambient)
+            core0 = float(d.heater_core_C[0])
+            if math.isfinite(core0):
+                values["hvac.loop_initial_C"] = core0
         params = params.with_values(values)
         cycle = drive_cycle(d, use_aux=False)
     else:
@@ -227,6 +236,11 @@ def _hvac_metrics(d: DriveArrays, ts, model: dict, measured: dict, metrics: dict
     model["hvac_power_W"] = ts["hvac_power_W"].to_numpy()
     heat = ts["hvac_heat_W"].to_numpy()
     model["heater_W"] = np.clip(heat, 0.0, None)
+    if "heater_loop_C" in ts.columns:
+        model["heater_loop_C"] = ts["heater_loop_C"].to_numpy()
+        if d.heater_core_C is not None and np.all(np.isfinite(d.heater_core_C)):
+            measured["heater_loop_C"] = d.heater_core_C
+            metrics["heater_core_rmse_C"] = _rmse(model["heater_loop_C"], d.heater_core_C)
     if d.cabin_C is not None:
         measured["cabin_C"] = d.cabin_C
         # only readings inside the sensor's range (its ends are bounds, not readings)

@@ -43,6 +43,8 @@ class DriveArrays:
     ac_power_W, cabin_C, heat_W : numpy.ndarray or None
         A/C power [W], cabin temperature [C] and a measured heat input into the pack [W]
         (issue 12), when the data have them.
+    heater_core_C : numpy.ndarray or None
+        Coolant temperature at the heater core [C] (the heater loop, ``hvac.heater_loop``).
     source : str
         The file the drive came from.
     """
@@ -62,6 +64,7 @@ class DriveArrays:
     heater_power_W: np.ndarray | None = None
     ac_power_W: np.ndarray | None = None
     cabin_C: np.ndarray | None = None
+    heater_core_C: np.ndarray | None = None
     heat_W: np.ndarray | None = None
     source: str = ""
     meta: dict = field(default_factory=dict)
@@ -151,6 +154,7 @@ def drive_arrays(drive, *, use_aux: bool = True) -> DriveArrays:
         heater_power_W=_column(frame, "heater_power_W"),
         ac_power_W=_column(frame, "ac_power_W"),
         cabin_C=_column(frame, "cabin_C"),
+        heater_core_C=_column(frame, "heater_core_C"),
         heat_W=_column(frame, "heat_W"),
         source=str(drive.source),
         meta=meta,

@@ -65,6 +65,12 @@ _SPECS = [
     ColumnSpec("ac_power_W", "power", "W", "air-conditioning compressor power"),
     ColumnSpec("aux_power_W", "power", "W", "heater + A/C power (sum of those present)"),
     ColumnSpec("cabin_C", "temperature", "C", "cabin air temperature (the cabin sensor)"),
+    ColumnSpec(
+        "heater_core_C",
+        "temperature",
+        "C",
+        "coolant temperature at the heater core (the heater loop)",
+    ),
     ColumnSpec("heat_W", "power", "W", "heat into the pack from outside its own balance"),
 ]
 

@@ -53,6 +53,7 @@ I3_COLUMNS: dict[str, str] = {
     "ac": "AirCon Power [kW]",
     "ambient": "Ambient Temperature [°C]",
     "cabin": "Cabin Temperature Sensor [°C]",
+    "heater_core": "Coolant Temperature Heatercore [°C]",
 }
 
 _REQUIRED = ("time", "speed", "voltage", "current")
@@ -312,6 +313,9 @@ def load_bmw_i3_tum(
         cols["cabin_C"] = channel("cabin")
         origin["cabin_C"] = found["cabin"]
         meta["cabin_sensor_range_C"] = list(CABIN_SENSOR_RANGE_C)
+    if "heater_core" in found:
+        cols["heater_core_C"] = channel("heater_core")
+        origin["heater_core_C"] = found["heater_core"]
     if "elevation" in found:
         cols["elevation_m"] = channel("elevation")
         origin["elevation_m"] = found["elevation"]
