@@ -77,6 +77,8 @@ CHANNELS = {
     "speed": "Velocity",
     "core": "Coolant Temperature Heatercore",
 }
+#: channels some trips lack (the heater core's temperature: not in every summer trip)
+OPTIONAL = ("core",)
 
 
 def load(data: Path, trip: str) -> dict[str, np.ndarray]:
@@ -85,6 +87,9 @@ def load(data: Path, trip: str) -> dict[str, np.ndarray]:
     out = {}
     for key, prefix in CHANNELS.items():
         cols = [c for c in raw.columns if c.lower().startswith(prefix.lower())]
+        if not cols and key in OPTIONAL:
+            out[key] = np.full(len(raw), np.nan)
+            continue
         if not cols:
             raise SystemExit(f"{trip}: no column starting with {prefix!r}")
         out[key] = raw[cols[0]].to_numpy(dtype=float)
@@ -279,7 +284,7 @@ def loop_path(d, c_cab, ua, q_int, c_loop, k, share, start=0, cop_ac=0.0, q_sola
     n = len(amb)
     cab = np.empty(n)
     loop = np.empty(n)
-    x0, x1 = float(d["cabin"][start]), float(d["core"][start])
+    x0, x1 = cabin_start(d, start), float(d["core"][start])
     for j in range(n):
         cab[j], loop[j] = x0, x1
         a0, a1 = float(u_cab[j]), float(u_loop[j])
@@ -292,6 +297,15 @@ def loop_path(d, c_cab, ua, q_int, c_loop, k, share, start=0, cop_ac=0.0, q_sola
 
 def inside_sensor(values):
     return (values > SENSOR_FLOOR_C + 0.05) & (values < SENSOR_CEILING_C - 0.05)
+
+
+def cabin_start(d, start=0):
+    """The cabin's start as ``evtherm validate --hvac model`` takes it: the first reading, or
+    the ambient when the reading sits at the sensor's floor and the ambient is lower."""
+    first = float(d["cabin"][start])
+    if first <= SENSOR_FLOOR_C + 0.05:
+        first = min(first, float(d["ambient"][start]))
+    return first
 
 
 def fit_winter_loop(trips, fraction, cabin, free_cabin=False):
@@ -333,7 +347,7 @@ def loop_controlled(d, cab_p, c_loop, k, share, setpoint, tau_ctrl, tau_loop, su
     amb = d["ambient"][start:]
     n = len(amb)
     cab, loop, heater = np.empty(n), np.empty(n), np.empty(n)
-    x0, x1 = float(d["cabin"][start]), float(d["core"][start])
+    x0, x1 = cabin_start(d, start), float(d["core"][start])
     gain_ctrl, gain_loop = c_cab / tau_ctrl, c_loop / tau_loop
     for j in range(n):
         a = float(amb[j])
@@ -380,11 +394,11 @@ def fit_loop_all(winter, fit, free_cabin=False):
         fit["heater_max_W"],
     )  # fmt: skip
     return {
-        "loop_cabin_heat_capacity_J_K": c_cab,
-        "loop_cabin_conductance_W_K": ua,
-        "loop_cabin_internal_gain_W": q_int,
-        "loop_heat_capacity_J_K": c_loop,
-        "heater_core_conductance_W_K": k,
+        "loop_cabin_heat_capacity_J_K": float(c_cab),
+        "loop_cabin_conductance_W_K": float(ua),
+        "loop_cabin_internal_gain_W": float(q_int),
+        "loop_heat_capacity_J_K": float(c_loop),
+        "heater_core_conductance_W_K": float(k),
         "loop_control_time_constant_s": tau_c,
         "loop_time_constant_s": tau_l,
         "loop_supply_max_C": supply,
@@ -554,6 +568,14 @@ def main(argv=None) -> None:
     ap.add_argument("--boot", type=int, default=100, help="bootstrap replicates over trips")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     ap.add_argument("--seed", type=int, default=12)
+    ap.add_argument(
+        "--loop-boot", type=int, default=20,
+        help="bootstrap replicates of the heater loop's fit (about 8 s each)",
+    )  # fmt: skip
+    ap.add_argument(
+        "--loop-cabin-free", action="store_true",
+        help="refit the cabin's capacity, conductance and gain with the heater loop too",
+    )  # fmt: skip
     args = ap.parse_args(argv)
     trips = {t: load(args.data, t) for t in SUMMER_FIT + SUMMER_VAL + WINTER_FIT + WINTER_VAL}
     winter = [trips[t] for t in WINTER_FIT]
@@ -604,7 +626,30 @@ def main(argv=None) -> None:
         f"  TripA07 (chiller): {pack['TripA07']['pack_rmse_C']:.3f} C, "
         f"without {pack['TripA07']['pack_rmse_no_chiller_C']:.3f} C"
     )
+    # 6. the heater loop (hvac.heater_loop): on the winter fit trips, intervals from the same
+    # bootstrap over trips
+    loop_fit = fit_loop_all(winter, fit, args.loop_cabin_free)
+    rng = np.random.default_rng(args.seed + 1)
+    loop_boots = []
+    for _ in range(args.loop_boot):
+        w = [winter[i] for i in rng.integers(0, len(winter), len(winter))]
+        loop_boots.append(fit_loop_all(w, fit, args.loop_cabin_free))
+    loop_intervals = {
+        k: [float(np.percentile([b[k] for b in loop_boots], q)) if loop_boots else math.nan
+            for q in (2.5, 97.5)]
+        for k in loop_fit
+    }  # fmt: skip
+    print(f"\nheater loop ({'cabin refitted' if args.loop_cabin_free else 'cabin of step 2'}):")
+    for k, v in loop_fit.items():
+        lo, hi = loop_intervals[k]
+        print(f"{k:30s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]")
     report = {
+        "heater_loop": loop_fit,
+        "heater_loop_interval_95": loop_intervals,
+        "heater_loop_winter_fit": evaluate_loop(fit, loop_fit, winter),
+        "heater_loop_winter_validation": evaluate_loop(
+            fit, loop_fit, [trips[t] for t in WINTER_VAL]
+        ),
         "fit": fit,
         "pack_from_current": pack,
         "interval_95": intervals,
@@ -614,7 +659,8 @@ def main(argv=None) -> None:
         "summer_fit": evaluate(fit, summer, winter=False),
         "summer_validation": evaluate(fit, [trips[t] for t in SUMMER_VAL], winter=False),
     }
-    for part in ("winter_fit", "winter_validation", "summer_fit", "summer_validation"):
+    for part in ("winter_fit", "winter_validation", "summer_fit", "summer_validation",
+                 "heater_loop_winter_fit", "heater_loop_winter_validation"):  # fmt: skip
         print(f"\n{part}:")
         for r in report[part]:
             cells = (f"{k}={v:.3f}" if isinstance(v, float) else v for k, v in r.items())

@@ -81,9 +81,15 @@ def test_i3_every_trip(i3):
         "aux_power_W",
         "cabin_C",
     }
+    # the heater-core coolant temperature (the heater loop, issue 12): the winter trips and
+    # TripA01, A02, A23, A24 log it
+    with_core = {f"TripA{n:02d}" for n in (1, 2, 23, 24)} | {
+        d.name for d in drives if d.name.startswith("TripB")
+    }
     for d in drives:
         assert d.format == "bmw-i3-tum"
-        assert set(d.data.columns) == expected, d.name
+        core = {"heater_core_C"} if d.name in with_core else set()
+        assert set(d.data.columns) == expected | core, d.name
         assert d.meta["sample_rate_hz"] == pytest.approx(10.0, rel=1e-6)
         assert np.isfinite(d.data.to_numpy()).all(), d.name
         # Discharge positive: a drive draws charge on balance, and current follows traction.
