@@ -287,7 +287,7 @@ def test_compiled_plain_batch_and_online_agree():
     for layout_name in ("auto", "lanes", "runs"):
         batch = _run(pack_params([p_off, p_on] * 20), pack_drives([cyc] * 3), t0_C=0.0,
                      soc0_pct=90.0, layout=layout_name).summary  # fmt: skip
-        for k in (3, 4, 9):  # runs of p_on (3 drives a set), in the per-run kernel
+        for k in (3, 4, 9):  # runs of p_on (3 drives a set)
             assert batch["energy_kWh"].iloc[k] == pytest.approx(
                 compiled.summary["energy_kWh"], rel=1e-12
             )
@@ -343,3 +343,40 @@ def test_validate_starts_the_loop_at_the_logged_heater_core():
     assert with_core.model["cabin_C"][0] == 18.0 == without.model["cabin_C"][0]
     assert with_core.model["heater_loop_C"][0] == 55.0
     assert without.model["heater_loop_C"][0] == -2.0
+
+
+@pytest.mark.parametrize("integrator", ["exact", "euler"])
+@pytest.mark.parametrize("outputs", ["summary", "full"])
+def test_lanes_with_the_loop_equal_the_per_run_kernel(integrator, outputs):
+    """Blocks mixing lanes with the loop, with the cabin alone and with no cabin, on an uneven
+    time grid (the loop's alpha, beta redone when dt changes): the lanes equal the per-run
+    kernel to the bit, summaries and histories."""
+    from evtherm.batch import HISTORY_NAMES, _run, pack_drives, pack_params
+
+    rng = np.random.default_rng(3)
+    t = np.cumsum(np.concatenate([[0.0], rng.choice([0.5, 1.0, 2.0], 1200)]))
+    speed = np.clip(12.0 + 9.0 * np.sin(t / 50.0), 0, None)
+    cyc = Cycle(t, speed, name="uneven", ambient_C=np.where(t < 900, -6.0, 30.0))
+    sets = []
+    for n in range(24):
+        kind = n % 3
+        extra = {
+            "hvac.loop_heat_capacity_J_K": float(rng.uniform(5e3, 4e4)),
+            "hvac.heater_core_conductance_W_K": float(rng.uniform(20, 200)),
+            "hvac.loop_initial_C": float(rng.uniform(-6, 60)),
+        }
+        if kind == 1:
+            extra["hvac.heater_loop"] = 0.0
+        if kind == 2:
+            extra["hvac.enabled"] = 0.0
+        sets.append(params(**extra))
+    options = dict(t0_C=0.0, soc0_pct=90.0, integrator=integrator, outputs=outputs)
+    packed, drives = pack_params(sets), pack_drives([cyc, cyc])
+    lanes = _run(packed, drives, layout="lanes", **options)
+    runs = _run(packed, drives, layout="runs", **options)
+    np.testing.assert_array_equal(lanes.raw_summary, runs.raw_summary)
+    if outputs == "full":
+        for name in HISTORY_NAMES:
+            np.testing.assert_array_equal(lanes.histories[name], runs.histories[name], name)
+        for name in ("cabin_C", "heater_loop_C", "hvac_power_W", "hvac_heat_W", "heat_to_pack_W"):
+            np.testing.assert_array_equal(lanes.histories[name], runs.histories[name], name)

@@ -34,7 +34,6 @@ True
 from __future__ import annotations
 
 import html
-import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -52,8 +51,6 @@ from .engine.layout import pack_vehicle as vehicle_vector
 from .errors import InputError, ParameterError
 from .params import Params, load_params
 from .vehicle import acceleration_backward, pressure_at_elevation_Pa, slope, step_motion
-
-log = logging.getLogger(__name__)
 
 __all__ = [
     "BatchResult",
@@ -84,9 +81,11 @@ HISTORY_NAMES = {
     "air_density_kg_m3": core.O_AIR_DENSITY,
     "limit": core.O_LIMIT,
 }
-#: The cabin's outputs (issue 12) in a batch's histories: ``cabin_C`` is NaN with the cabin off.
+#: The cabin's outputs (issue 12) in a batch's histories: ``cabin_C`` is NaN with the cabin off,
+#: ``heater_loop_C`` without the heater loop (``hvac.heater_loop``).
 CABIN_HISTORY_NAMES = {
     "cabin_C": core.O_CABIN,
+    "heater_loop_C": core.O_LOOP,
     "hvac_power_W": core.O_HVAC_ELEC,
     "hvac_heat_W": core.O_HVAC_HEAT,
     "heat_to_pack_W": core.O_HEAT_TO_PACK,
@@ -512,12 +511,6 @@ AUTO_LANES_MIN_RUNS = 16
 AUTO_LOOP_MAX_STEPS = 1_000_000
 
 
-def _heater_loop_on(packed: PackedParams) -> np.ndarray:
-    """Per parameter set: the cabin on with its heater loop (``hvac.heater_loop = 1``)."""
-    s = packed.scalars
-    return (s[:, core.P_HVAC_ENABLED] != 0.0) & (s[:, core.P_LOOP_ON] != 0.0)
-
-
 def lane_blocks(run_drive: np.ndarray, n_drives: int) -> tuple[np.ndarray, np.ndarray]:
     """Runs grouped by drive into blocks of :data:`evtherm.engine.lanes.LANES` (lock-step kernel).
 
@@ -633,11 +626,6 @@ def _run(
     if auto:
         many = n_runs >= AUTO_LANES_MIN_RUNS * (offsets.size - 1)
         layout = "lanes" if many and not full else "runs"
-    if layout == "lanes" and _heater_loop_on(packed).any():
-        # the lock-step lanes have no heater loop (hvac.heater_loop): its runs take the
-        # per-run kernel, the same step (engine.step.loop_terms, loop_step) as evtherm.simulate
-        log.info("batch: hvac.heater_loop = 1 runs in the per-run kernel (not in the lanes)")
-        layout = "runs"
     calls = []
     if layout == "lanes":
         block_runs, block_drive = lane_blocks(kernel_drive, offsets.size - 1)
@@ -649,7 +637,7 @@ def _run(
         codes = cabin * 8 + lean * 4 + resistive * 2 + table
         for code in np.unique(codes):
             chosen = codes == code
-            version = (bool(code & 4), bool(code & 2), bool(code & 1), full, bool(code & 8))
+            version = (bool(code & 4), bool(code & 2), bool(code & 1), full, int(code >> 3))
             kernel = engine_compile.lanes_kernel(version, jit)
             calls.append((kernel, (block_runs[chosen], block_drive[chosen], *arrays)))
     elif layout == "runs":

@@ -85,7 +85,8 @@ def lanes_kernel(version: tuple[bool, ...], jit: bool = True):
     :func:`evtherm.engine.lanes.lanes_version`. Compiled: one kernel per version, each compiled
     (or loaded from the cache) on first use; plain: :func:`~evtherm.engine.lanes.lanes_kernel`
     with the flags."""
-    version = tuple(bool(v) for v in version)
+    # the flags as bools, the cabin's version as an int (lanes.CABIN_NONE, _ON, _LOOP)
+    version = (*(bool(v) for v in version[:4]), int(version[4]))
     if not jit or _numba() is None:
         from . import lanes
 
@@ -105,7 +106,7 @@ def lanes_kernel(version: tuple[bool, ...], jit: bool = True):
         flags = ("LEAN", "RESISTIVE", "TABLE", "HISTORY", "CABIN")
         for flag, value in zip(flags, version, strict=True):
             namespace["VERSION_" + flag] = value
-        code = "".join("1" if v else "0" for v in version)
+        code = "".join(str(int(v)) for v in version)
         compiled = _jit(module.lanes_version, namespace, True, suffix=code)
         _kernels[("lanes", version)] = compiled
     return _FirstCall("lanes", compiled, key=("lanes", version))

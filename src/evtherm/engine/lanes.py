@@ -24,6 +24,8 @@ from .layout import (
     K_CUTOFF_V,
     K_I0,
     K_I_CUTOFF,
+    K_LOOP,
+    K_LOOP_INITIAL,
     K_SOC_FLOOR,
     K_SOC_PER_AS,
     K_SOC_TARGET,
@@ -56,6 +58,7 @@ from .layout import (
     P_COOL_ON,
     P_HEAT_ON,
     P_HVAC_ENABLED,
+    P_LOOP_ON,
     P_R_BATTERY,
     S_BELOW_DIST,
     S_BELOW_DIST_PREV,
@@ -108,6 +111,9 @@ from .step import (
     cabin_terms,
     distance_step,
     interp_segment,
+    loop_phi,
+    loop_step,
+    loop_terms,
     phi,
     phi_series,
     responsive_terms,
@@ -148,8 +154,14 @@ LANES = 64
     L_OCV_POS_K, L_OCV_POS_MAX, L_OCV_POS, L_OCV_MISS,
     L_TRACE_MISS, L_REGEN_LIMITED, L_CUTOFF_ROW, L_SOC_MAX, L_R_FACTOR, L_RHO, L_LIMIT,
     L_CABIN, L_ROW_CABIN, L_CAB_PHI, L_HVAC_ENERGY, L_HVAC_ELEC, L_HEAT_TO_PACK, L_HVAC_HEAT,
-) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 61) * LANES, LANES)  # fmt: skip
-N_LANE_ROWS = N_CONSTANTS + 61
+    L_LOOP, L_ROW_LOOP, L_LOOP_ALPHA, L_LOOP_BETA,
+) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 65) * LANES, LANES)  # fmt: skip
+N_LANE_ROWS = N_CONSTANTS + 65
+#: The ``cabin`` version of :func:`lanes_step`: no cabin, a cabin, a cabin with its heater loop
+#: in some lane (``hvac.heater_loop``).
+CABIN_NONE = 0
+CABIN_ON = 1
+CABIN_LOOP = 2
 
 
 def lanes_step(
@@ -178,7 +190,10 @@ def lanes_step(
     :func:`.step.row` as in :func:`.loop.run`); a lane with its cabin off selects the row of
     :func:`.loop.run` without them. The cabin's ``phi`` (a run constant for a step ``dt``,
     :func:`.step.cabin_phi`) is the lane's ``L_CAB_PHI``, set by :func:`lanes_block` when
-    ``dt`` changes.
+    ``dt`` changes. ``cabin`` is ``CABIN_LOOP`` when some lane has the heater loop: such a lane
+    takes :func:`.step.loop_terms` and :func:`.step.loop_step` (its ``alpha``, ``beta`` of
+    :func:`.step.loop_phi` kept like the cabin's ``phi``), the others of the block the cabin
+    without it, selected per lane as :func:`.loop.run` branches.
     """
     literally(lean)
     literally(resistive)
@@ -250,6 +265,17 @@ def lanes_step(
             hvac_elec_on, to_pack, heater, cooler, cab_tau, cab_eta = cabin_terms(
                 w, LANES, k, cabin_C, ambient
             )
+            if cabin == CABIN_LOOP:
+                # the heater loop's lanes: loop_terms instead (its rates in cab_tau, cab_eta)
+                loop_on = w[K_LOOP * LANES + k] != 0.0
+                loop_C = w[L_LOOP + k]
+                l_elec, l_pack, l_heater, l_cooler, rate_cab, rate_loop = loop_terms(
+                    w, LANES, k, cabin_C, loop_C, ambient
+                )
+                hvac_elec_on = l_elec if loop_on else hvac_elec_on
+                to_pack = l_pack if loop_on else to_pack
+                heater = l_heater if loop_on else heater
+                cooler = l_cooler if loop_on else cooler
             hvac_heat_on = heater - cooler
             extra_on = demand + hvac_elec_on
             heat_on = 0.0 + to_pack
@@ -332,6 +358,15 @@ def lanes_step(
         if cabin:
             # the cabin's step: step.cabin_step with its phi kept by lanes_block
             new_cabin = temperature_step(cabin_C, cab_tau, cab_eta, dt, w[L_CAB_PHI + k])
+            if cabin == CABIN_LOOP:
+                loop_cabin, new_loop = loop_step(
+                    w, LANES, k, cabin_C, loop_C, rate_cab, rate_loop, dt, w[L_LOOP_ALPHA + k],
+                    w[L_LOOP_BETA + k],
+                )  # fmt: skip
+                new_cabin = loop_cabin if loop_on else new_cabin
+                w[L_LOOP + k] = new_loop if go_on & loop_on else loop_C
+                if history:
+                    w[L_ROW_LOOP + k] = loop_C
             hvac_energy_J = w[L_HVAC_ENERGY + k]
             new_hvac_energy = hvac_energy_J + hvac_elec * dt
             w[L_CABIN + k] = new_cabin if go_on else cabin_C
@@ -473,6 +508,13 @@ def lanes_block(
         w[L_CABIN + k] = cabin0 if w[K_CABIN * LANES + k] != 0.0 else math.nan
         w[L_ROW_CABIN + k] = w[L_CABIN + k]
         w[L_CAB_PHI + k] = 1.0
+        loop0 = w[K_LOOP_INITIAL * LANES + k]
+        if not loop0 == loop0:
+            loop0 = amb_value if amb_value == amb_value else (ambient_all[a] if n > 0 else 0.0)
+        w[L_LOOP + k] = loop0 if w[K_LOOP * LANES + k] != 0.0 else math.nan
+        w[L_ROW_LOOP + k] = w[L_LOOP + k]
+        w[L_LOOP_ALPHA + k] = 1.0
+        w[L_LOOP_BETA + k] = 0.0
         w[L_HVAC_ENERGY + k] = 0.0
         w[L_HVAC_ELEC + k] = 0.0
         w[L_HEAT_TO_PACK + k] = 0.0
@@ -525,6 +567,10 @@ def lanes_block(
         if cabin and dt != cabin_dt:
             for k in range(LANES):
                 w[L_CAB_PHI + k] = cabin_phi(cabin_eta(w, LANES, k), dt, exact)
+                if cabin == CABIN_LOOP:
+                    alpha, beta = loop_phi(w, LANES, k, dt, exact)
+                    w[L_LOOP_ALPHA + k] = alpha
+                    w[L_LOOP_BETA + k] = beta
             cabin_dt = dt
         n_active, n_big, n_segment = lanes_step(
             w, j, last, dt, speed_all[g], accel_all[g], sin_grade_all[g], cos_grade_all[g],
@@ -572,9 +618,10 @@ def lanes_block(
                         rows_out[O_HVAC_ELEC, j] = 0.0
                         rows_out[O_HEAT_TO_PACK, j] = 0.0
                         rows_out[O_HVAC_HEAT, j] = 0.0
-                    # no heater loop in the lanes (src/evtherm/batch.py sends such runs to the
-                    # per-run kernel)
-                    rows_out[O_LOOP, j] = math.nan
+                    if cabin == CABIN_LOOP:
+                        rows_out[O_LOOP, j] = w[L_ROW_LOOP + k]
+                    else:
+                        rows_out[O_LOOP, j] = math.nan
         if n_active == 0:
             break
         distance_km = distance_step(distance_km, speed_all_d[j], dt)
@@ -670,7 +717,7 @@ VERSION_LEAN = False
 VERSION_RESISTIVE = True
 VERSION_TABLE = True
 VERSION_HISTORY = False
-VERSION_CABIN = False
+VERSION_CABIN = CABIN_NONE
 
 
 def lanes_version(
@@ -703,9 +750,10 @@ def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all,
     lane has ``R > 0``; ``table``: some lane has a voltage table. Histories take the general
     version (storing them costs more than the step), and a table implies ``resistive`` (which
     handles R = 0 lanes exactly), so a batch needs at most 7 versions, usually one.
-    ``cabin``: some lane has its cabin on (issue 12); such a block takes the general version
-    (not lean, resistive, table) with the cabin, so the cabin adds one version (two with
-    histories).
+    ``cabin``: some lane has its cabin on (issue 12, ``CABIN_ON``; ``CABIN_LOOP`` when some
+    lane has its heater loop too); such a block takes the general version (not lean,
+    resistive, table) with the cabin, so the cabin adds one version (two with histories), the
+    loop one more.
     """
     runs = np.where(block_runs >= 0, block_runs, block_runs[:, :1])
     p = run_param[runs]
@@ -719,8 +767,10 @@ def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all,
     lean = np.all(no_btms & physical & same_channel & paper, axis=1)
     resistive = np.any((s[P_R_BATTERY] != 0.0)[p], axis=1)
     table = np.any((ocv_bounds[:, 1] - ocv_bounds[:, 0] > 1)[p], axis=1)
-    cabin = np.any((s[P_HVAC_ENABLED] != 0.0)[p], axis=1)
+    cabin_on = np.any((s[P_HVAC_ENABLED] != 0.0)[p], axis=1)
+    loop_on = np.any(((s[P_HVAC_ENABLED] != 0.0) & (s[P_LOOP_ON] != 0.0))[p], axis=1)
+    cabin = np.where(loop_on, CABIN_LOOP, np.where(cabin_on, CABIN_ON, CABIN_NONE))
     if history:
         return np.zeros_like(lean), np.ones_like(lean), np.ones_like(lean), cabin
-    general = cabin ^ True
-    return lean & general, resistive | table | cabin, table | cabin, cabin
+    general = cabin_on ^ True
+    return lean & general, resistive | table | cabin_on, table | cabin_on, cabin
