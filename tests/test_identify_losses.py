@@ -222,6 +222,23 @@ def test_resistance_and_activation_energy_recovered_from_current_steps():
     assert result.interval95["battery.resistance_ohm"][0] > 0
 
 
+def test_resistance_stage_warns_when_it_runs_out_of_evaluations():
+    """A fit stopped by its evaluation budget is not presented as converged: the stage says so
+    among its warnings (which the report and the command line print), as the other nonlinear
+    stages do."""
+    from evtherm.identify.stages import fit_resistance
+
+    base = _base().with_values({"battery.resistance_ohm": 0.01,
+                                "battery.activation_energy_J_mol": 1000.0})  # fmt: skip
+    drives = _voltage_drives(0.08, 30000.0, seed=4)
+    stopped = fit_resistance(drives, base, max_nfev=1)
+    assert not stopped.info["converged"]
+    assert any(w.startswith("resistance: did not converge") for w in stopped.warnings)
+    full = fit_resistance(drives, base)
+    assert full.info["converged"]
+    assert not any("did not converge" in w for w in full.warnings)
+
+
 def test_resistance_stage_takes_the_soc_factor_as_given():
     """With battery.resistance_soc_factor the steps follow R_ref f_T(T) f_SOC(SOC) (written out
     here: the straight line between the table's points); the stage fits R_ref and E_a with the

@@ -1382,6 +1382,7 @@ def fit_resistance(
     params: Params,
     free: Sequence[str] = RESISTANCE_KEYS,
     bounds: dict | None = None,
+    max_nfev: int | None = None,
 ) -> StageResult:
     """The pack resistance at ``T_ref`` and its activation energy from current steps.
 
@@ -1393,6 +1394,11 @@ def fit_resistance(
         Base set (start values, ``battery.reference_temperature_C``).
     free : sequence of str, optional
         Among ``battery.resistance_ohm`` (``R_ref``) and ``battery.activation_energy_J_mol``.
+    bounds : dict, optional
+        ``{key: (low, high)}`` replacing the default bounds.
+    max_nfev : int, optional
+        Evaluation budget of ``scipy.optimize.least_squares`` (its default when None); a fit
+        that runs out of it warns ``resistance: did not converge``.
 
     Returns
     -------
@@ -1462,13 +1468,10 @@ def fit_resistance(
         return np.column_stack(cols)
 
     res = optimize.least_squares(residual, x0, jac=jacobian, bounds=(xlo, xhi), x_scale=scale,
-                                 method="trf")  # fmt: skip
-    J = jacobian(res.x)
-    cov, info = covariance(J, res.fun, steps["segments"])
-    stderr, interval, corr = summarise_uncertainty(free, res.x, cov, info["dof"], is_log)
-    warns = identifiability_warnings(free, corr, info["rank"], "resistance")
-    at_bound = held_at_bounds(free, res.x, xlo, xhi)
-    warns += [f"resistance: {k} is held at a bound" for k in at_bound]
+                                 method="trf", max_nfev=max_nfev)  # fmt: skip
+    stderr, interval, corr, info, warns, at_bound = nonlinear_uncertainty(
+        "resistance", free, res, jacobian(res.x), res.fun, steps["segments"], is_log, xlo, xhi
+    )
     values = from_fit_coordinates(res.x, is_log)
     model_v = d_v + res.fun
     metrics = channel_metrics(d_v, model_v) | {"channel": "voltage step", "unit": "V"}
