@@ -117,9 +117,9 @@ def test_a_small_batch_without_its_compiled_kernel_runs_run_after_run(monkeypatc
     chosen = []
     real_kernel = engine_compile.kernel
 
-    def spy(name, jit=True, steps=0):
+    def spy(name, jit=True, steps=0, version=None):
         chosen.append(name)
-        return real_kernel(name, jit, steps)
+        return real_kernel(name, jit, steps, version)
 
     monkeypatch.setattr(engine_compile, "available", lambda compiled, args: False)
     monkeypatch.setattr(engine_compile, "kernel", spy)

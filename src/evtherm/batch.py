@@ -48,6 +48,7 @@ from .engine import layout as core
 from .engine.lanes import LANES, block_variants
 from .engine.layout import FAST_KEYS, STATUS_NAMES, ocv_table, option_codes, pack_scalars
 from .engine.layout import pack_vehicle as vehicle_vector
+from .engine.loop import params_version, run_version
 from .errors import InputError, ParameterError
 from .params import Params, load_params
 from .vehicle import acceleration_backward, pressure_at_elevation_Pa, slope, step_motion
@@ -620,6 +621,8 @@ def _run(
         full,
         raw,
     )
+    # the version of the one-run loop the per-run layouts compile: the parts any run needs
+    loop_version = run_version(packed.scalars.T, packed.vehicle.T)
     auto = layout == "auto"
     if auto:
         many = n_runs >= AUTO_LANES_MIN_RUNS * (offsets.size - 1)
@@ -639,7 +642,7 @@ def _run(
             kernel = engine_compile.lanes_kernel(version, jit)
             calls.append((kernel, (block_runs[chosen], block_drive[chosen], *arrays)))
     elif layout == "runs":
-        calls.append((engine_compile.kernel("runs", jit), arrays))
+        calls.append((engine_compile.kernel("runs", jit, version=loop_version), arrays))
     if (
         auto and jit and n_runs * max_steps <= AUTO_LOOP_MAX_STEPS
         and not all(engine_compile.available(k, a) for k, a in calls)
@@ -649,11 +652,11 @@ def _run(
         for kernel, args in calls:
             kernel(*args)
     elif layout == "loop":
-        one_run = engine_compile.kernel("batch_run", jit)
+        one_run = engine_compile.kernel("batch_run", jit, version=loop_version)
         for r in range(n_runs):
             one_run(r, *arrays)
     elif layout == "runs":
-        runs = engine_compile.kernel("runs", jit)
+        runs = engine_compile.kernel("runs", jit, version=loop_version)
         if plain_auto:
             runs = engine_compile.with_fallback("runs", runs)
         runs(*arrays)
@@ -987,7 +990,8 @@ def run_arrays(
     btms, b_stride = (cycle.btms_enable, 1) if cycle.btms_enable is not None else (_ONE, 0)
     out = np.empty((core.N_OUTPUTS, n))
     summary = np.empty(core.N_SUMMARY)
-    rows, status, infeasible_row, floor_row = engine_compile.kernel("run")(
+    version = params_version(params)
+    rows, status, infeasible_row, floor_row = engine_compile.kernel("run", version=version)(
         time_s,
         speed_row,
         accel,

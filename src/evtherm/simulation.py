@@ -19,6 +19,7 @@ from .cycles import Cycle, load_cycle
 from .engine import compile as engine_compile
 from .engine import layout as L
 from .engine.layout import ocv_table, option_codes, pack_scalars, pack_vehicle
+from .engine.loop import params_version
 from .errors import InfeasibleError, InputError
 from .params import Params, load_params
 from .thermal import heat_terms_W
@@ -233,6 +234,8 @@ def simulate(
     else:
         heat, heat_stride = _ZERO, 0
     ocv, vehicle_vector = ocv_table(params), pack_vehicle(params)
+    # the compiled version of the loop without the parts of the step this run does not use
+    version = params_version(params)
 
     # the kernel's inputs up to the outputs
     inputs = (
@@ -253,7 +256,7 @@ def simulate(
                 False, False, False,
             )  # fmt: skip
             args = tuple(x[:m] if cut else x for x, cut in zip(inputs, per_sample, strict=True))
-        return engine_compile.kernel("run", jit, steps=m)(
+        return engine_compile.kernel("run", jit, steps=m, version=version)(
             *args, out, True, summary_vector, np.empty(L.N_CONSTANTS)
         )
 

@@ -130,11 +130,21 @@ def resolve_jit(jit: bool | str, steps: int) -> bool:
     return bool(jit)
 
 
-def kernel(name: str, jit: bool | str = True, steps: int = 0):
+#: The kernels with versions of the one run (:data:`evtherm.engine.loop.VERSION_GENERAL`...).
+RUN_VERSIONED = ("run", "runs", "batch_run")
+#: The version with every part decided at run time (the plain-Python module's).
+FULL_VERSION = (True, True, True)
+
+
+def kernel(name: str, jit: bool | str = True, steps: int = 0, version=None):
     """The kernel ``name`` of :data:`REGISTRY`: compiled (cached on disk) or plain Python.
 
     ``jit="auto"`` chooses by :func:`prefer_compiled` for a run of ``steps`` steps: a short run
-    in a fresh process (the command line) does not pay for importing numba.
+    in a fresh process (the command line) does not pay for importing numba. ``version``
+    ``(general, responsive, cabin)`` (the kernels of :data:`RUN_VERSIONED`;
+    :func:`evtherm.engine.loop.run_version` gives a run's) compiles the run without the parts
+    marked False; None is the version with all of them, decided at run time. Plain Python has
+    one version.
     """
     auto = jit == "auto"
     jit = resolve_jit(jit, steps)
@@ -142,7 +152,11 @@ def kernel(name: str, jit: bool | str = True, steps: int = 0):
         raise ValueError("the lock-step kernel has versions: use lanes_kernel(version, jit)")
     if auto and not jit:
         return with_fallback(name, kernel(name, False))
-    hit = _ready.get((name, jit))
+    version = FULL_VERSION if version is None else tuple(bool(v) for v in version)
+    if name not in RUN_VERSIONED or not jit:
+        version = FULL_VERSION
+    key = (name, jit) if version == FULL_VERSION else (name, jit, version)
+    hit = _ready.get(key)
     if hit is not None:
         return hit
     module_name, function, parallel = REGISTRY[name]
@@ -151,17 +165,26 @@ def kernel(name: str, jit: bool | str = True, steps: int = 0):
         plain = getattr(module, function)
         if name in ON_LISTS:
             plain = _on_lists(plain, ON_LISTS[name])
-        _ready[(name, jit)] = plain
+        _ready[key] = plain
         return plain
-    namespace = _namespace(module)
+    if version == FULL_VERSION:
+        namespace, suffix = _namespace(module), ""
+    else:
+        suffix = "v" + "".join("1" if v else "0" for v in version)
+        namespace = _namespace(
+            module, {f"VERSION_{f}": v for f, v in zip(_RUN_FLAGS, version, strict=True)}, suffix
+        )
     if function in HELPERS[module_name]:
         compiled = namespace[function]
     else:
-        compiled = _kernels.get(name)
+        compiled = _kernels.get(key)
         if compiled is None:
-            compiled = _jit(getattr(module, function), namespace, parallel)
-            _kernels[name] = compiled
-    return _FirstCall(name, compiled)
+            compiled = _jit(getattr(module, function), namespace, parallel, suffix=suffix)
+            _kernels[key] = compiled
+    return _FirstCall(name, compiled, key=key)
+
+
+_RUN_FLAGS = ("GENERAL", "RESPONSIVE", "CABIN")
 
 
 def available(compiled, args) -> bool:
@@ -416,9 +439,11 @@ def _step_namespace(inline: bool = False) -> dict:
     return ns
 
 
-def _namespace(module) -> dict:
-    """A copy of ``module``'s globals where the step functions and ``helpers`` are compiled."""
-    ns = _namespaces.get(module.__name__)
+def _namespace(module, constants: dict | None = None, suffix: str = "") -> dict:
+    """A copy of ``module``'s globals where the step functions and ``helpers`` are compiled;
+    ``constants`` replace globals of the module (a version, named ``suffix`` in the cache)."""
+    key = module.__name__ + (":" + suffix if suffix else "")
+    ns = _namespaces.get(key)
     if ns is not None:
         return ns
     numba = _numba()
@@ -431,12 +456,13 @@ def _namespace(module) -> dict:
             ns[name] = steps[name]
     ns["prange"] = numba.prange
     ns["literally"] = numba.literally
+    ns.update(constants or {})
     if "batch_run" in ns and module.__name__ != "evtherm.engine.loop":
         loop_ns = _namespace(import_module("evtherm.engine.loop"))
         ns["batch_run"] = loop_ns["batch_run"]
     for name in HELPERS[module.__name__]:
-        ns[name] = _jit(getattr(module, name), ns, False)
-    _namespaces[module.__name__] = ns
+        ns[name] = _jit(getattr(module, name), ns, False, suffix=suffix)
+    _namespaces[key] = ns
     return ns
 
 

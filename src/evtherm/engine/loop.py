@@ -52,6 +52,9 @@ from .layout import (
     O_TEMPERATURE,
     O_VOLTAGE,
     ON_INFEASIBLE_STOP,
+    P_COOL_ON,
+    P_HEAT_ON,
+    P_HVAC_ENABLED,
     S_BELOW_DIST,
     S_BELOW_DIST_PREV,
     S_BELOW_ROW,
@@ -94,6 +97,9 @@ from .layout import (
     STATUS_TARGET,
     STATUS_VOLTAGE_CUTOFF,
     V_AUX_CURRENT_A,
+    V_ROAD_LOAD,
+    pack_scalars,
+    pack_vehicle,
 )
 from .step import (
     advance,
@@ -103,12 +109,48 @@ from .step import (
     distance_step,
     interp_offset,
     phi,
+    responsive_terms,
     row,
     run_constants,
 )
 
 #: ``range`` in plain Python; :mod:`.compile` gives the compiled kernels ``numba.prange``.
 prange = range
+
+#: The version of :func:`run` (and of the batch kernels that call it): True decides at run
+#: time whether the BTMS thermostat and road-load form (``GENERAL``), the responses to
+#: temperature and load (``RESPONSIVE``) and the cabin (``CABIN``) are in the step; False
+#: leaves them out at compile time. :mod:`.compile` compiles the version a run needs
+#: (:func:`run_version`) with these names set, once per version; the plain-Python module keeps
+#: them True. Leaving out only work whose result is known, every version gives the same
+#: results to the bit; a version without a part the run needs raises instead of running.
+VERSION_GENERAL = True
+VERSION_RESPONSIVE = True
+VERSION_CABIN = True
+
+
+def run_version(scalars, vehicle) -> tuple[bool, bool, bool]:
+    """``(general, responsive, cabin)``: the parts of the step a run with these parameter
+    vectors needs (the same tests as :func:`run` makes on its run constants; for the columns
+    of many runs, ``scalars[:, P_X]`` style arrays: what any of them needs)."""
+    general = ~(
+        (scalars[P_HEAT_ON] == -math.inf)
+        & (scalars[P_COOL_ON] == math.inf)
+        & (vehicle[V_ROAD_LOAD] <= 0.0)
+    )
+    responsive = responsive_terms(scalars, vehicle)
+    cabin = scalars[P_HVAC_ENABLED] != 0.0
+    return bool(np.any(general)), bool(np.any(responsive)), bool(np.any(cabin))
+
+
+def params_version(params) -> tuple[bool, bool, bool]:
+    """:func:`run_version` of one parameter set, computed once and kept on it (a parameter
+    set is immutable; the run options a caller sets in its vectors do not change it)."""
+    cached = params.__dict__.get("_run_version")
+    if cached is None:
+        cached = run_version(pack_scalars(params), pack_vehicle(params))
+        object.__setattr__(params, "_run_version", cached)
+    return cached
 
 
 def run(
@@ -149,6 +191,20 @@ def run(
     stop_infeasible = on_infeasible == ON_INFEASIBLE_STOP
     # the cabin (issue 12): its state, soaked at the first ambient unless set
     cabin = c[K_CABIN] != 0.0
+    if (
+        (general and not VERSION_GENERAL)
+        or (responsive and not VERSION_RESPONSIVE)
+        or (cabin and not VERSION_CABIN)
+    ):
+        raise ValueError("engine.loop.run: this compiled version lacks a part the run needs")
+    # a compiled version without a part: a constant False, the part's code left out (numba
+    # prunes the branch on a global constant)
+    if not VERSION_GENERAL:
+        general = False
+    if not VERSION_RESPONSIVE:
+        responsive = False
+    if not VERSION_CABIN:
+        cabin = False
     cabin_C = c[K_CAB_INITIAL]
     if cabin and not cabin_C == cabin_C:
         cabin_C = ambient_C[0]
