@@ -130,6 +130,7 @@ def evtherm_timings(cycle, params, repeats: int) -> dict:
     from evtherm.batch import run_arrays
     from evtherm.engine import compile as engine_compile
     from evtherm.engine import layout
+    from evtherm.engine.loop import params_version
     from evtherm.simulation import pressure_channel
     from evtherm.vehicle import acceleration_backward
 
@@ -147,7 +148,8 @@ def evtherm_timings(cycle, params, repeats: int) -> dict:
         np.empty((layout.N_OUTPUTS, n)), True, np.empty(layout.N_SUMMARY),
         np.empty(layout.N_CONSTANTS),
     )  # fmt: skip
-    kernel = engine_compile.kernel("run")
+    # the compiled version simulate() takes for these parameters (engine.loop.params_version)
+    kernel = engine_compile.kernel("run", version=params_version(params))
     return {
         "simulate()": median_time(lambda: simulate(cycle, params).summary, repeats),
         "run_arrays()": median_time(lambda: run_arrays(cycle, params), repeats),
