@@ -459,8 +459,9 @@ def _spans(t: np.ndarray, flags: np.ndarray, limit: int = 3) -> str:
     """``"t = a-b s, c-d s, ..."``: the first ``limit`` time spans of consecutive flagged rows."""
     idx = np.flatnonzero(flags)
     gap = np.diff(idx) > 1
-    starts = idx[np.r_[True, gap]]
-    ends = idx[np.r_[gap, True]]
+    # np.concatenate, not np.r_: the index trick costs tens of microseconds a call
+    starts = idx[np.concatenate((_TRUE, gap))]
+    ends = idx[np.concatenate((gap, _TRUE))]
     # Python floats: formatting a NumPy scalar costs several microseconds
     first = t[starts[:limit]].tolist()
     last = t[ends[:limit]].tolist()
@@ -649,6 +650,7 @@ def _range(sv, floor: float, duration: float, distance: float, status: str = "")
 _ZERO = np.zeros(1)
 _ONE = np.ones(1)
 _NAN = np.full(1, np.nan)
+_TRUE = np.ones(1, dtype=bool)
 
 
 def _grade_channels(n: int, sin_g, cos_g, wind):
