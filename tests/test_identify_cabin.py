@@ -154,3 +154,81 @@ def test_drives_without_a_cabin_sensor_skip_the_stage_with_the_reason():
     d.temperature_C = np.full(d.time_s.size, 20.0)
     out = identify([d], cabin_set(), free=[CAB_C, "thermal.conductance_W_K"], check=False)
     assert "cabin_C" in out.skipped["cabin"]
+
+
+# --------------------------------------------------------------------------------------------
+# the heater loop (hvac.heater_loop)
+# --------------------------------------------------------------------------------------------
+LOOP_TRUTH = {"hvac.loop_heat_capacity_J_K": 15000.0, "hvac.heater_core_conductance_W_K": 60.0}
+LOOP_ON = {"hvac.heater_loop": 1.0, "hvac.loop_supply_max_C": 70.0,
+           "hvac.loop_time_constant_s": 60.0, **LOOP_TRUTH}  # fmt: skip
+
+
+def loop_drive(ambient_C, cabin0_C, loop0_C, name, duration_s=3600.0):
+    """A parked hour with the heater loop, as a logger records it: cabin sensor, heater-core
+    coolant temperature, heater and A/C power."""
+    t = np.arange(0.0, duration_s + 0.5, 1.0)
+    cyc = Cycle(t, np.zeros_like(t), name=name, ambient_C=np.full(t.size, ambient_C))
+    p = cabin_set(**LOOP_ON, **{"hvac.cabin_initial_C": cabin0_C, "hvac.loop_initial_C": loop0_C})
+    ts = simulate(cyc, p, t0_C=20.0, soc0_pct=90.0).timeseries
+    heat = np.asarray(ts["hvac_heat_W"])
+    elec = np.asarray(ts["hvac_power_W"])
+    heating = heat > 0
+    return DriveArrays(
+        name=name, time_s=t, speed_mps=np.zeros_like(t), accel_mps2=np.zeros_like(t),
+        grade=np.zeros_like(t), ambient_C=np.full(t.size, ambient_C),
+        heater_power_W=np.where(heating, elec, 0.0), ac_power_W=np.where(heating, 0.0, elec),
+        cabin_C=np.asarray(ts["cabin_C"]), heater_core_C=np.asarray(ts["heater_loop_C"]),
+        source=name,
+    )  # fmt: skip
+
+
+def test_loop_path_is_the_two_node_exact_step_written_out():
+    """``loop_path`` against the two nodes' exact step with the inputs held over each bin,
+    written here through the eigen-decomposition of A (no block exponential)."""
+    from evtherm.identify.cabin import loop_path
+
+    rng = np.random.default_rng(8)
+    n = 150
+    piece = {
+        "ambient": rng.uniform(-10, 35, n),
+        "heater": rng.uniform(0, 4000, n) * (rng.random(n) < 0.5),
+        "ac": rng.uniform(0, 2500, n) * (rng.random(n) < 0.3),
+        "cabin": np.full(n, 12.0),
+        "core": np.full(n, 40.0),
+        "every_s": 5.0,
+    }
+    base = cabin_set(**LOOP_ON, **{"hvac.solar_gain_W": 40.0, "hvac.heater_to_pack_fraction": 0.2})
+    values = {**TRUTH, **LOOP_TRUTH}
+    cab, loop = loop_path(piece, values, base)
+    c, ua, gain, cop_ref = (TRUTH[k] for k in CABIN_KEYS)
+    cl, k = LOOP_TRUTH.values()
+    a = np.array([[-(ua + k) / c, k / c], [k / cl, -k / cl]])
+    lam, vec = np.linalg.eig(a)
+    inv = np.linalg.inv(vec)
+    x = np.array([12.0, 40.0])
+    for j in range(n):
+        assert cab[j] == pytest.approx(x[0], abs=1e-9) and loop[j] == pytest.approx(x[1], abs=1e-9)
+        amb = piece["ambient"][j]
+        b = np.array([(ua * amb + 40.0 + gain - cop_ref * piece["ac"][j]) / c,
+                      0.8 * piece["heater"][j] / cl])  # fmt: skip
+        steady = -np.linalg.solve(a, b)
+        x = steady + (vec * np.exp(lam * 5.0)) @ inv @ (x - steady)
+
+
+def test_the_stage_recovers_a_heater_loop_the_engine_simulated():
+    drives = [loop_drive(-7.0, -7.0, -7.0, "cold"), loop_drive(35.0, 45.0, 40.0, "hot"),
+              loop_drive(0.0, 15.0, 55.0, "warm loop")]  # fmt: skip
+    assert drives[0].heater_power_W.mean() > 500 and drives[1].ac_power_W.mean() > 500
+    start = cabin_set(**{**LOOP_ON, CAB_C: 60000.0, CAB_UA: 150.0, CAB_GAIN: 50.0, AC_COP: 1.5,
+                         "hvac.loop_heat_capacity_J_K": 5000.0,
+                         "hvac.heater_core_conductance_W_K": 150.0})  # fmt: skip
+    free = [*CABIN_KEYS, *LOOP_TRUTH]
+    stage = fit_cabin(drives, start, free, every_s=1.0)
+    assert stage.names == free
+    for key, value in {**TRUTH, **LOOP_TRUTH}.items():
+        assert stage.values[key] == pytest.approx(value, rel=1e-5), key
+    assert stage.metrics["rmse"] < 1e-4 and stage.metrics["heater_core_rmse_C"] < 1e-4
+    # without the loop in the base set, the loop keys are not the stage's
+    plain = fit_cabin([engine_drive(-7.0, -7.0, "cold")], cabin_set(), free, every_s=1.0)
+    assert not set(LOOP_TRUTH) & set(plain.names)

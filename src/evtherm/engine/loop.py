@@ -215,7 +215,9 @@ def run(
     if cabin and not cabin_C == cabin_C:
         cabin_C = ambient_C[0]
     # the heater's coolant loop between the heater and the cabin, soaked alike unless set
-    heater_loop = c[K_LOOP] != 0.0
+    heater_loop = c[K_LOOP] != 0.0  # K_LOOP is 1 only with the cabin on
+    if not VERSION_CABIN:
+        heater_loop = False
     loop_C = c[K_LOOP_INITIAL]
     if heater_loop and not loop_C == loop_C:
         loop_C = ambient_C[0]

@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import DataError, InputError
 from ..params import Params, split_key
 from .cabin import AC_COP as AC_COP_KEY
-from .cabin import CAB_GAIN, CABIN_KEYS, cabin_drives, fit_cabin
+from .cabin import CAB_GAIN, CABIN_KEYS, LOOP_KEYS, cabin_drives, fit_cabin
 from .data import DriveArrays, drive_arrays
 from .estimates import CORRELATION_WARNING, StageResult
 from .screen import Screening, screen_drive, thermal_pieces
@@ -161,7 +161,7 @@ def parse_free(text: str | Sequence[str] | None) -> list[str] | None:
     items = text.split(",") if isinstance(text, str) else list(text)
     keys = [k.strip() for k in items if k.strip()]
     allowed = (set(JOINT_KEYS) | set(KERNEL_KEYS) | set(BATTERY_KEYS) | set(LOSS_KEYS)
-               | set(RESISTANCE_KEYS) | set(CABIN_KEYS))  # fmt: skip
+               | set(RESISTANCE_KEYS) | set(CABIN_KEYS) | set(LOOP_KEYS))  # fmt: skip
     for k in keys:
         split_key(k)  # unknown key: ParameterError with a suggestion
         if k not in allowed:
@@ -728,7 +728,7 @@ def identify(
                         stage = fit([], current)
                     if stage is not None:
                         apply(stage, with_temp)
-    cabin_free = [k for k in CABIN_KEYS if k in free]
+    cabin_free = [k for k in CABIN_KEYS + LOOP_KEYS if k in free]
     if cabin_free:
         pool = cabin_drives(arrays)
         if not pool:
