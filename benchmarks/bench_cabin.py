@@ -55,6 +55,10 @@ def main() -> int:
             }
         ),
     }
+    # the heater's coolant loop between the heater and the cabin (hvac.heater_loop)
+    variants["climate control and loop on"] = variants["climate control on"].with_values(
+        {"hvac.heater_loop": 1.0}
+    )
     drives = pack_drives([udds])
     n_steps = runs * len(udds)
     print(f"{runs} runs x UDDS ({len(udds)} steps) = {n_steps:,} vehicle-steps, 2 threads")
@@ -62,6 +66,7 @@ def main() -> int:
     rates = {}
     cases = [(label, params, "lanes") for label, params in variants.items()]
     cases.append(("climate control on", variants["climate control on"], "runs"))
+    cases.append(("climate control and loop on", variants["climate control and loop on"], "runs"))
     for label, params, layout in cases:
         packed = pack_params([params]).take(np.zeros(runs, dtype=np.int64))
         packed.vehicle[:, core.V_MASS_KG] = rng.normal(1644.0, 40.0, runs)
@@ -75,11 +80,14 @@ def main() -> int:
         seconds = median_time(run, repeats)
         rates[label, layout] = n_steps / seconds
         rate = rates[label, layout]
-        print(f"  {label:20s} ({layout}): {fmt_time(seconds)}, {rate / 1e6:.1f} M "
+        print(f"  {label:27s} ({layout}): {fmt_time(seconds)}, {rate / 1e6:.1f} M "
               f"vehicle-steps/s (first call {cpu:.1f} s CPU)")  # fmt: skip
     on = rates["climate control on", "lanes"]
     print(f"  on/off (lanes) = {on / rates['climate control off', 'lanes']:.2f}; "
           f"on, lanes/per-run kernel = {on / rates['climate control on', 'runs']:.2f}")  # fmt: skip
+    loop = rates["climate control and loop on", "lanes"]
+    print(f"  loop on/cabin on (lanes) = {loop / on:.2f}; loop on, lanes/per-run kernel = "
+          f"{loop / rates['climate control and loop on', 'runs']:.2f}")  # fmt: skip
     print(f"  target >= 80 M/s with it on: {'met' if on >= 80e6 else 'missed'}")
     if "--cpu" in sys.argv and not smoke:
         cpu_runs = 2048
@@ -99,7 +107,7 @@ def main() -> int:
                 one()
                 times.append(time.thread_time() - start)
             ns = min(times) * 1e9 / (cpu_runs * len(udds))
-            print(f"  {label:20s}: {ns:.2f} ns per lane-step")
+            print(f"  {label:27s}: {ns:.2f} ns per lane-step")
     return 0
 
 

@@ -80,6 +80,7 @@ def test_leaf_values_come_from_the_file_and_say_so():
             "battery.resistance_soc_factor",
             "thermal.initial_C",
             "hvac.cabin_initial_C",
+            "hvac.loop_initial_C",
         }:
             continue
         source = params.sources[key]
