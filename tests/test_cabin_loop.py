@@ -380,3 +380,20 @@ def test_lanes_with_the_loop_equal_the_per_run_kernel(integrator, outputs):
             np.testing.assert_array_equal(lanes.histories[name], runs.histories[name], name)
         for name in ("cabin_C", "heater_loop_C", "hvac_power_W", "hvac_heat_W", "heat_to_pack_W"):
             np.testing.assert_array_equal(lanes.histories[name], runs.histories[name], name)
+
+
+@pytest.mark.parametrize("ambient", [-15.0, 5.0, 35.0])
+def test_a_preconditioned_loop_is_at_rest_with_the_cabin_at_its_set_point(ambient):
+    """The climate study's pre-conditioned start: cabin at T_set, loop at the supply that
+    carries the cabin's losses; both rates zero there (written out), or the supply capped."""
+    from evtherm.cabin import loop_controller, preconditioned_loop_C
+
+    h = params().hvac
+    loop0 = preconditioned_loop_C(h, ambient)
+    losses = 80.0 * (22.0 - ambient) - 250.0
+    want = min(22.0 + max(losses, 0.0) / 60.0, 70.0)
+    assert loop0 == pytest.approx(want, rel=1e-14)
+    got = loop_controller(h, 22.0, loop0, ambient)
+    if loop0 < 70.0:
+        assert float(got["rate_cabin_K_s"]) == pytest.approx(0.0, abs=1e-12)
+        assert float(got["rate_loop_K_s"]) == pytest.approx(0.0, abs=1e-12)

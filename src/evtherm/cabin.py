@@ -160,3 +160,17 @@ def loop_step(
     weights = np.expm1(values) / values
     phi = (vectors * weights) @ np.linalg.inv(vectors)
     return x + dt * (phi @ r).real
+
+
+def preconditioned_loop_C(hvac: HvacParams, ambient_C: float) -> float:
+    """The heater loop's temperature [C] of a car held at its set point (pre-conditioned): the
+    supply that carries the cabin's losses at ``T_set``,
+    ``min(T_set + max(UA (T_set - T_amb) - gains, 0)/k, T_sup,max)`` (the cabin and the loop
+    at rest there when the supply is below its maximum)."""
+    losses = (
+        hvac.cabin_conductance_W_K * (hvac.setpoint_C - ambient_C)
+        - hvac.solar_gain_W
+        - hvac.internal_gain_W
+    )
+    supply = hvac.setpoint_C + max(losses, 0.0) / hvac.heater_core_conductance_W_K
+    return float(min(supply, hvac.loop_supply_max_C))

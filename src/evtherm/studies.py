@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from . import guards
+from .cabin import preconditioned_loop_C
 from .charging import charge, time_where_s
 from .errors import InputError
 from .fileio import format_number
@@ -436,7 +437,11 @@ def climate_study(scenario: dict, params: Params, jit: bool = True) -> StudyResu
         for hvac_label in hvac_modes:
             p_hvac = sets[hvac_label]
             if hvac_label == "on" and precondition:
-                p_hvac = p_hvac.with_values({"hvac.cabin_initial_C": p_hvac.hvac.setpoint_C})
+                start = {"hvac.cabin_initial_C": p_hvac.hvac.setpoint_C}
+                if p_hvac.hvac.heater_loop:
+                    # the heater loop at the supply that held the cabin there
+                    start["hvac.loop_initial_C"] = preconditioned_loop_C(p_hvac.hvac, ambient)
+                p_hvac = p_hvac.with_values(start)
             for label in ("off", "on"):
                 p = p_hvac if label == "off" else _with_btms(p_hvac, bt)
                 cyc = off_cycle if label == "off" else cycle
