@@ -6,8 +6,8 @@ heater's pack share), both in the lock-step lanes (``layout="lanes"``, the cabin
 step), and, as the baseline of the same run, the cabin on through the per-run kernel
 (``layout="runs"``: one ``engine.loop.run`` per run, the path cabin runs took before they ran in
 lanes); the same with the heater's coolant loop (``hvac.heater_loop = 1``) in the lanes and the
-per-run kernel. Prints medians, vehicle-steps per second, the ratios, and the first call's CPU time of
-each (the lock-step versions compile on first use). The issue's target is >= 80 M
+per-run kernel. Prints medians, vehicle-steps per second, the ratios, and the first call's CPU
+time of each (the lock-step versions compile on first use). The issue's target is >= 80 M
 vehicle-steps/s with the cabin on.
 
 ``--cpu`` also prints the lock-step kernel's CPU time per lane-step on one thread (minimum of
