@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 
 from evtherm import simulate
-from evtherm.batch import ambient_sweep, monte_carlo, run_arrays, simulate_batch
+from evtherm.batch import (
+    _run,
+    ambient_sweep,
+    monte_carlo,
+    pack_drives,
+    pack_params,
+    run_arrays,
+    simulate_batch,
+)
 from evtherm.cycles import Cycle, constant_speed, segments, sinusoid
 from evtherm.errors import InputError, ParameterError
 from modelsets import LEAF, TABLE, base_params
@@ -263,3 +271,78 @@ def test_bad_options():
         simulate_batch(sinusoid(), LEAF, soc0_pct=120.0)
     with pytest.raises(InputError, match="summaries only"):
         simulate_batch(sinusoid(), LEAF).timeseries(0)
+
+
+def _assert_every_column_equal(result, plist, dlist, **options):
+    for run, (i, d) in enumerate(zip(result.run_param, result.run_drive, strict=True)):
+        want = simulate(dlist[d], plist[i], **options).timeseries
+        got = result.timeseries(run)
+        assert len(got) == len(want)
+        shared = [c for c in want.columns if c in got.columns]
+        assert {"heat_btms_W", "btms_mode", "air_density_kg_m3"} <= set(shared)
+        # the batch keeps the resistance factor and the limit code (simulate: the resistance
+        # and one flag per limit)
+        got = got.assign(
+            resistance_ohm=got["resistance_factor"] * plist[i].battery.resistance_ohm,
+            regen_limited=(got["limit"] == 1).astype(float),
+            trace_miss=(got["limit"] == 2).astype(float),
+        )
+        for column in [*shared, "resistance_ohm", "regen_limited", "trace_miss"]:
+            np.testing.assert_allclose(
+                np.asarray(got[column], dtype=float), np.asarray(want[column], dtype=float),
+                rtol=1e-12, atol=1e-12, err_msg=f"run {run}: {column}",
+            )  # fmt: skip
+
+
+@pytest.mark.parametrize("layout", ["runs", "loop", "lanes"])
+def test_every_history_column_equals_simulate_in_a_mixed_batch(layout):
+    """The per-run kernel leaves the rows a run keeps constant (the parts of the step it does
+    not use: BTMS, responses, cabin) to the batch, which fills them; in a batch mixing runs
+    with and without each part, runs that stop early (SOC floor) included, every column of
+    every run equals simulate()'s."""
+    from evtherm import load_params
+
+    leaf = base_params()
+    plist = [
+        leaf,  # the paper's terms: no BTMS, no response, no cabin
+        param_sets()[2],  # a heating BTMS
+        load_params("nissan-leaf-2013"),  # every response on (road-load form)
+        load_params("nissan-leaf-2013").with_values({"hvac.enabled": 1}),  # and the cabin
+    ]
+    dlist = [sinusoid(duration_s=900.0), constant_speed(110.0, 9000.0)]
+    result = _run(pack_params(plist), pack_drives(dlist), outputs="full", soc0_pct=30.0,
+                  layout=layout, jit=True)  # fmt: skip
+    assert (result.summary["status"] == "soc-floor").any()  # some runs stop early
+    _assert_every_column_equal(result, plist, dlist, soc0_pct=30.0)
+
+
+def test_histories_of_a_batch_without_a_part_are_its_constants():
+    """No run of the batch uses the BTMS, a response or the cabin and every run ends with its
+    drive: those histories are read-only broadcasts of their constants, equal to simulate()'s
+    columns."""
+    leaf = base_params()
+    plist = [leaf, leaf.replace(**{"vehicle.air_density_kg_m3": 1.1})]
+    dlist = [sinusoid(duration_s=600.0)]
+    result = _run(pack_params(plist), pack_drives(dlist), outputs="full", layout="runs",
+                  jit=True)  # fmt: skip
+    assert (result.summary["status"] == "complete").all()
+    density = result.histories["air_density_kg_m3"]
+    assert not density.flags.writeable
+    np.testing.assert_array_equal(density[:, 0], [leaf.vehicle.air_density_kg_m3, 1.1])
+    assert np.isnan(result.histories["cabin_C"]).all()
+    _assert_every_column_equal(result, plist, dlist)
+
+
+def test_histories_after_an_early_end_are_nan_in_every_column():
+    """A run that stops at the SOC floor has NaN after its last row in every history, the rows
+    a run keeps constant (filled by the batch) included."""
+    leaf = base_params()
+    dlist = [sinusoid(duration_s=600.0), constant_speed(110.0, 9000.0)]
+    result = _run(pack_params([leaf]), pack_drives(dlist), outputs="full", soc0_pct=30.0,
+                  layout="runs", jit=True)  # fmt: skip
+    rows = result.rows
+    stopped = int(np.flatnonzero(rows < rows.max())[0])
+    for name, hist in result.histories.items():
+        assert np.isnan(hist[stopped, rows[stopped] :]).all(), name
+        if name != "cabin_C":
+            assert np.isfinite(hist[stopped, : rows[stopped]]).all(), name

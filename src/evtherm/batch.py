@@ -48,7 +48,7 @@ from .engine import layout as core
 from .engine.lanes import LANES, block_variants
 from .engine.layout import FAST_KEYS, STATUS_NAMES, ocv_table, option_codes, pack_scalars
 from .engine.layout import pack_vehicle as vehicle_vector
-from .engine.loop import params_version, run_version
+from .engine.loop import params_version, run_parts, run_version
 from .errors import InputError, ParameterError
 from .params import Params, load_params
 from .vehicle import acceleration_backward, pressure_at_elevation_Pa, slope, step_motion
@@ -588,7 +588,9 @@ def _run(
     full = outputs == "full"
     # histories: the kernels write rows [0, rows) of each run; the rest is set to NaN after
     # them (only for the runs that stop early or have a shorter drive), not prefilled
-    out = np.empty((n_runs, core.N_OUTPUTS, max_steps) if full else (1, core.N_OUTPUTS, 1))
+    # out[k, r]: row k of run r, one block per output (a run's constant rows are not written,
+    # their blocks not touched: _histories)
+    out = np.empty((core.N_OUTPUTS, n_runs, max_steps) if full else (core.N_OUTPUTS, 1, 1))
     raw = np.zeros((n_runs, core.N_SUMMARY))
     # "auto": a small batch in a process without numba runs as plain Python, one loop per run
     plain_auto = jit == "auto"
@@ -680,13 +682,42 @@ def _run(
     rows = raw[:, core.S_ROWS].astype(np.int64)
     histories = None
     if full:
-        for r in np.flatnonzero(rows < max_steps):
-            out[r, :, rows[r] :] = np.nan
-        names = {**HISTORY_NAMES, **CABIN_HISTORY_NAMES}
-        histories = {name: out[:, k, :] for name, k in names.items()}
+        histories = _histories(out, rows, max_steps, packed, run_param)
     return BatchResult(
         frame, histories, rows, drives, run_param, run_drive, raw, packed.interval_speed[run_param]
     )
+
+
+def _histories(out, rows, max_steps, packed: PackedParams, run_param) -> dict[str, np.ndarray]:
+    """The histories ``{name: (runs, steps)}`` from the kernels' output blocks ``out[k]``.
+
+    The per-run kernel leaves the rows that are constant in a run (the parts of the step it
+    does not use: :data:`evtherm.engine.layout.CONSTANT_ROWS`) to this function: when no run
+    of the batch writes such a row and every run went to the end of its drive, the history is
+    a read-only broadcast of the constant (no memory); else the block is filled for the runs
+    that did not write it. Rows after a run's end are NaN."""
+    parts = run_parts(packed.scalars.T, packed.vehicle.T)
+    complete = bool(np.all(rows >= max_steps))
+    shape = (rows.size, max_steps)
+    views: dict[int, np.ndarray] = {}
+    for part, outputs in core.CONSTANT_ROWS.items():
+        lacking = ~np.asarray(parts[part], dtype=bool)[run_param]
+        if not lacking.any():
+            continue
+        for k, value in outputs:
+            per_run = (
+                packed.vehicle[run_param, core.V_AIR_DENSITY]
+                if value is None
+                else np.full(rows.size, value)
+            )
+            if lacking.all() and complete:
+                views[k] = np.broadcast_to(per_run[:, None], shape)
+            else:
+                out[k][lacking] = per_run[lacking, None]
+    for r in np.flatnonzero(rows < max_steps):
+        out[:, r, rows[r] :] = np.nan
+    names = {**HISTORY_NAMES, **CABIN_HISTORY_NAMES}
+    return {name: views[k] if k in views else out[k] for name, k in names.items()}
 
 
 def simulate_batch(

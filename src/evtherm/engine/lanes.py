@@ -544,7 +544,7 @@ def lanes_block(
         if write_rows:
             for k in range(LANES):
                 if w[L_WROTE + k] != 0.0:
-                    rows_out = out[lane_runs[k]]
+                    rows_out = out[:, lane_runs[k], :]
                     rows_out[O_CURRENT, j] = w[L_CURRENT + k]
                     rows_out[O_VOLTAGE, j] = w[L_VOLTAGE + k]
                     rows_out[O_OCV, j] = w[L_OCV + k]

@@ -346,6 +346,20 @@ N_CONSTANTS = K_RSOC_S0 + RSOC_POINTS
     O_CABIN, O_HVAC_ELEC, O_HEAT_TO_PACK, O_HVAC_HEAT,
 ) = range(20)  # fmt: skip
 N_OUTPUTS = 20
+#: ``write_rows`` of :func:`evtherm.engine.loop.run` for a batch's histories: only the rows
+#: that can vary in this run; those constant for it (:func:`evtherm.engine.loop.run_parts`:
+#: the parts of the step it does not use) are the caller's (True writes every row).
+ROWS_VARYING = 2
+#: The rows that are constant without a part of the step, and their value there (air density:
+#: the run's own constant, ``None`` here): without the BTMS thermostat (``general``), without
+#: the responses to temperature and load, without the cabin (which in a batch, with no heat
+#: channel, also leaves the heat into the pack at 0).
+CONSTANT_ROWS = {
+    "general": ((O_BTMS_HEAT, 0.0), (O_BTMS_ELEC, 0.0), (O_MODE, float(MODE_OFF))),
+    "responsive": ((O_R_FACTOR, 1.0), (O_AIR_DENSITY, None), (O_LIMIT, float(LIMIT_NONE))),
+    "cabin": ((O_CABIN, math.nan), (O_HVAC_ELEC, 0.0), (O_HVAC_HEAT, 0.0),
+              (O_HEAT_TO_PACK, 0.0)),
+}  # fmt: skip
 
 #: Entries of the per-run summary vector accumulated inside the loop (O(1) memory per run).
 (

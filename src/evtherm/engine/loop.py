@@ -55,6 +55,7 @@ from .layout import (
     P_COOL_ON,
     P_HEAT_ON,
     P_HVAC_ENABLED,
+    ROWS_VARYING,
     S_BELOW_DIST,
     S_BELOW_DIST_PREV,
     S_BELOW_ROW,
@@ -129,18 +130,26 @@ VERSION_RESPONSIVE = True
 VERSION_CABIN = True
 
 
+def run_parts(scalars, vehicle):
+    """``{"general": ..., "responsive": ..., "cabin": ...}``: whether a run with these
+    parameter vectors uses the BTMS thermostat or road-load form, a response to temperature
+    and load, the cabin: the same tests as :func:`run` makes on its run constants, elementwise
+    on the columns of many sets (``scalars[P_X]`` an array)."""
+    general = ~(
+        (np.asarray(scalars[P_HEAT_ON]) == -math.inf)
+        & (np.asarray(scalars[P_COOL_ON]) == math.inf)
+        & (np.asarray(vehicle[V_ROAD_LOAD]) <= 0.0)
+    )
+    responsive = np.asarray(responsive_terms(scalars, vehicle))
+    cabin = np.asarray(scalars[P_HVAC_ENABLED]) != 0.0
+    return {"general": general, "responsive": responsive, "cabin": cabin}
+
+
 def run_version(scalars, vehicle) -> tuple[bool, bool, bool]:
     """``(general, responsive, cabin)``: the parts of the step a run with these parameter
-    vectors needs (the same tests as :func:`run` makes on its run constants; for the columns
-    of many runs, ``scalars[:, P_X]`` style arrays: what any of them needs)."""
-    general = ~(
-        (scalars[P_HEAT_ON] == -math.inf)
-        & (scalars[P_COOL_ON] == math.inf)
-        & (vehicle[V_ROAD_LOAD] <= 0.0)
-    )
-    responsive = responsive_terms(scalars, vehicle)
-    cabin = scalars[P_HVAC_ENABLED] != 0.0
-    return bool(np.any(general)), bool(np.any(responsive)), bool(np.any(cabin))
+    vectors needs (:func:`run_parts`; for the columns of many sets, what any of them needs)."""
+    parts = run_parts(scalars, vehicle)
+    return tuple(bool(np.any(parts[k])) for k in ("general", "responsive", "cabin"))
 
 
 def params_version(params) -> tuple[bool, bool, bool]:
@@ -299,18 +308,25 @@ def run(
             out[O_CHARGE][j] = charge_Ah
             out[O_ENERGY][j] = energy_Wh
             out[O_DISTANCE][j] = distance_km
-            out[O_BTMS_HEAT][j] = btms_heat
-            out[O_BTMS_ELEC][j] = btms_elec
-            out[O_MODE][j] = mode
             out[O_ETA][j] = eta
             out[O_FORCE][j] = force
-            out[O_R_FACTOR][j] = r_factor
-            out[O_AIR_DENSITY][j] = rho
-            out[O_LIMIT][j] = limit
-            out[O_CABIN][j] = cabin_C if cabin else math.nan
-            out[O_HVAC_ELEC][j] = hvac_elec
-            out[O_HEAT_TO_PACK][j] = heat
-            out[O_HVAC_HEAT][j] = hvac_heat
+            # ROWS_VARYING (a batch's histories): the rows constant in this run are the
+            # caller's (layout.CONSTANT_ROWS), half the stores of a run without the parts
+            every = write_rows != ROWS_VARYING
+            if every or general:
+                out[O_BTMS_HEAT][j] = btms_heat
+                out[O_BTMS_ELEC][j] = btms_elec
+                out[O_MODE][j] = mode
+            if every or responsive:
+                out[O_R_FACTOR][j] = r_factor
+                out[O_AIR_DENSITY][j] = rho
+                out[O_LIMIT][j] = limit
+            if every or cabin or heat_stride != 0:
+                out[O_HEAT_TO_PACK][j] = heat
+            if every or cabin:
+                out[O_CABIN][j] = cabin_C if cabin else math.nan
+                out[O_HVAC_ELEC][j] = hvac_elec
+                out[O_HVAC_HEAT][j] = hvac_heat
         # the summary of the rows written so far
         if j == 0:
             summary[S_TIME_FIRST] = t_j
@@ -441,14 +457,17 @@ def batch_run(
         ambient_stride = 1
     vehicle = vehicle_all[p]
     aux = vehicle_all[p, V_AUX_CURRENT_A : V_AUX_CURRENT_A + 1]
-    rows_out = out[r] if write_rows else out[0]
+    # out[k, r] is row k of run r: each output one block over the runs, so that the rows a
+    # run leaves to the caller (ROWS_VARYING) are memory no one touches
+    rows_out = out[:, r, :] if write_rows else out[:, 0, :]
+    rows_mode = ROWS_VARYING if write_rows else 0
     run(
         time_all[a:b], speed_all[a:b], accel_all[a:b], sin_grade_all[a:b],
         cos_grade_all[a:b], wind_all[a:b], 1, power_all[a:b], 1, np.zeros(1), 0, aux, 0,
         ambient, ambient_stride, pressure_all[a:b], 1, measured_all[a:b], use_measured,
         btms_all[a:b], 1, ocv_all[ocv_bounds[p, 0] : ocv_bounds[p, 1]], scalars_all[p],
         vehicle, run_t0[r], run_soc0[r], integrator, on_infeasible, stop_at_floor, rows_out,
-        write_rows, summary[r], np.empty(N_CONSTANTS),
+        rows_mode, summary[r], np.empty(N_CONSTANTS),
     )  # fmt: skip
 
 
@@ -464,7 +483,7 @@ def runs_kernel(
     ``r`` uses parameter row ``run_param[r]``, drive ``run_drive[r]``, a constant ambient
     ``run_ambient[r]`` (NaN: the drive's own channel), initial temperature ``run_t0[r]`` [C] and
     SOC ``run_soc0[r]`` [%]. ``summary[r]`` receives the run's summary vector (``S_*``);
-    ``out[r]`` its rows when ``write_rows``.
+    ``out[:, r]`` its rows when ``write_rows`` (those that vary in it: ``ROWS_VARYING``).
     """
     for r in prange(run_param.shape[0]):
         batch_run(
