@@ -143,3 +143,75 @@ def test_interpolated_gap_and_overview(tmp_path, fx):
     assert d.meta["start_time"] == "2019-12-08T09:38:26"
     assert d.meta["overview_soc_start_pct"] == pytest.approx(67.4)
     assert d.meta["route"] == "FTMRoute" and d.meta["season"] == "winter"
+
+
+def _can_only_header(fx):
+    return [h for h in fx.I3_HEADER if h != "Heating Power LIN [W]"]
+
+
+def test_heater_glitches_replaced_and_counted(tmp_path, fx):
+    # 400 s at 10 Hz, heater off; seven 1 s bursts of 5.52 kW from zero (the summer trips' CAN
+    # glitch) and a real heater that ramps to 3 kW at 100 W per sample and stays on.
+    n = 4000
+    ch = fx.i3_channels(n)
+    t = ch["Time [s]"]
+    heater_kw = np.zeros(n)
+    starts = [100, 420, 900, 1500, 1800, 2100, 2400]
+    for s in starts:
+        heater_kw[s : s + 10] = 5.52
+    ramp = np.clip((t - 300.0) * 1.0, 0.0, 3.0)  # 0.1 kW per 0.1 s from t = 300 s
+    heater_kw = heater_kw + ramp
+    ch["Heating Power CAN [kW]"] = heater_kw
+    ch["AirCon Power [kW]"] = np.zeros(n)
+    path = fx.write_i3(tmp_path / "TripA95.csv.gz", ch, header=_can_only_header(fx))
+    d = load_bmw_i3_tum(path)
+    h = d.data["heater_power_W"].to_numpy()
+    # every glitch gone, the ramp and the heater on kept exactly
+    np.testing.assert_allclose(h, 1000.0 * ramp, atol=1e-6)
+    glitches = d.meta["heater_glitches"]
+    assert glitches["count"] == len(starts)
+    # energy removed: 7 bursts x 5520 W x 1 s
+    assert glitches["energy_Wh"] == pytest.approx(len(starts) * 5520.0 * 1.0 / 3600.0)
+    assert any("7 glitches" in c for c in d.meta["conversions"])
+    assert "heater_power_W" not in d.meta.get("suspect_channels", {})
+    # off on request: the channel as logged
+    raw = load_bmw_i3_tum(path, heater_glitch_step_W=None)
+    np.testing.assert_allclose(raw.data["heater_power_W"], 1000.0 * heater_kw, atol=1e-6)
+    assert "heater_glitches" not in raw.meta
+
+
+def test_heater_rise_that_stays_is_not_a_glitch(tmp_path, fx):
+    # a 5 kW step that lasts 4 s (longer than the 3 s of a glitch) and one from 1 kW that stays
+    n = 1200
+    ch = fx.i3_channels(n)
+    heater_kw = np.zeros(n)
+    heater_kw[200:240] = 5.0
+    heater_kw[600:] = 1.0
+    heater_kw[800:] = 4.0
+    ch["Heating Power CAN [kW]"] = heater_kw
+    d = load_bmw_i3_tum(fx.write_i3(tmp_path / "TripA94.csv.gz", ch, header=_can_only_header(fx)))
+    np.testing.assert_allclose(d.data["heater_power_W"], 1000.0 * heater_kw, atol=1e-6)
+    assert d.meta["heater_glitches"]["count"] == 0
+
+
+def test_heater_stale_over_a_long_trip_flagged(tmp_path, fx):
+    # 600 s with the heater channel stuck at 440 W (TripA18) but for glitches: stale, and the
+    # A/C alone is taken as the auxiliary load by drive_arrays
+    from evtherm.io.arrays import drive_arrays
+
+    n = 6000
+    ch = fx.i3_channels(n)
+    heater_kw = np.full(n, 0.44)
+    heater_kw[1000:1010] = 5.52
+    ch["Heating Power CAN [kW]"] = heater_kw
+    d = load_bmw_i3_tum(fx.write_i3(tmp_path / "TripA93.csv.gz", ch, header=_can_only_header(fx)))
+    suspect = d.meta.get("suspect_channels", {})
+    assert "heater_power_W" in suspect and "440 W at 100.0 %" in suspect["heater_power_W"]
+    arrays = drive_arrays(d)
+    np.testing.assert_allclose(arrays.aux_power_W, d.data["ac_power_W"])
+    # a heater that varies is not stale; a short trip is not judged
+    ch["Heating Power CAN [kW]"] = 0.44 + 0.01 * np.floor(np.arange(n) / 50.0)
+    d2 = load_bmw_i3_tum(fx.write_i3(tmp_path / "TripA92.csv.gz", ch, header=_can_only_header(fx)))
+    assert "heater_power_W" not in d2.meta.get("suspect_channels", {})
+    d3 = load_bmw_i3_tum(fx.write_i3(tmp_path / "TripA91.csv.gz"))  # 60 s at a constant 1.5 kW
+    assert "heater_power_W" not in d3.meta.get("suspect_channels", {})

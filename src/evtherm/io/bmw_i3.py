@@ -65,6 +65,22 @@ CABIN_SENSOR_RANGE_C = (10.0, 39.8)
 #: gets its heater channel flagged as suspect [W].
 HEATER_PLAUSIBILITY_MARGIN_W = 200.0
 
+#: A heater reading that rises by more than this within one sample and falls back within
+#: :data:`HEATER_GLITCH_MAX_S` is a glitch of the logger [W]. The summer trips' CAN channel
+#: carries hundreds of 1 s bursts of 5.52 kW from zero that the battery never sees (its power
+#: moves by 0 % of the step, median over the bursts; the LIN channel of TripA01/A02 reads 0 W
+#: throughout them); a real heater ramps by at most 240 W per 0.1 s sample (every winter trip,
+#: LIN channel), so the two are 17 times apart (docs/validation.md, "Issue 11").
+HEATER_GLITCH_STEP_W = 2000.0
+#: Longest burst taken as a glitch [s] (the bursts last 0.1-2.0 s).
+HEATER_GLITCH_MAX_S = 3.0
+#: A heater channel that holds one non-zero value at this share of the samples of a trip at
+#: least :data:`HEATER_STALE_MIN_S` long is stale (a controlled PTC heater varies: the most
+#: frequent value of a winter trip covers at most 23 % of it; the stale summer channels sit
+#: at 1240, 1520, 5320, 1480 and 440 W for 98-100 % of TripA03, A05, A06, A13 and A18).
+HEATER_STALE_SHARE = 0.9
+HEATER_STALE_MIN_S = 300.0
+
 
 def normalise_name(name: str) -> str:
     """Header key that survives encoding mix-ups of the degree sign and stray spaces."""
@@ -143,6 +159,94 @@ def _overview_meta(row: dict[str, str]) -> dict:
     return out
 
 
+def remove_heater_glitches(
+    heater_W: np.ndarray,
+    time_s: np.ndarray,
+    *,
+    step_W: float = HEATER_GLITCH_STEP_W,
+    max_s: float = HEATER_GLITCH_MAX_S,
+) -> tuple[np.ndarray, int]:
+    """Replace the heater channel's glitches by the value before each.
+
+    A glitch starts where the reading rises by more than ``step_W`` within one sample and
+    ends at the first sample back within ``step_W / 2`` of the value before the rise, when
+    that comes within ``max_s`` seconds. A rise that does not come back in time is kept (a
+    heater switching on). Non-finite readings end a glitch search and are left alone.
+
+    Parameters
+    ----------
+    heater_W : numpy.ndarray
+        Heater power [W], one value per sample.
+    time_s : numpy.ndarray
+        Sample times [s], increasing.
+    step_W, max_s : float, optional
+        Rise that starts a glitch [W] and longest glitch [s].
+
+    Returns
+    -------
+    tuple
+        The cleaned copy and the number of glitches replaced.
+
+    Examples
+    --------
+    >>> t = np.arange(8) * 0.1
+    >>> h = np.array([0.0, 0.0, 5520.0, 5520.0, 0.0, 0.0, 300.0, 310.0])
+    >>> remove_heater_glitches(h, t)
+    (array([  0.,   0.,   0.,   0.,   0.,   0., 300., 310.]), 1)
+    """
+    h = np.asarray(heater_W, dtype=float)
+    t = np.asarray(time_s, dtype=float)
+    out = h.copy()
+    n = len(h)
+    count = 0
+    i = 1
+    while i < n:
+        base = h[i - 1]
+        if not (h[i] - base > step_W):  # also False for NaN
+            i += 1
+            continue
+        j = i
+        while j < n and t[j] - t[i] <= max_s and h[j] > base + 0.5 * step_W:
+            j += 1
+        if j < n and t[j] - t[i] <= max_s and abs(h[j] - base) <= 0.5 * step_W:
+            out[i:j] = base
+            count += 1
+            i = j
+        else:
+            i += 1
+    return out, count
+
+
+def heater_is_stale(
+    heater_W: np.ndarray,
+    time_s: np.ndarray,
+    *,
+    share: float = HEATER_STALE_SHARE,
+    min_s: float = HEATER_STALE_MIN_S,
+) -> tuple[bool, float, float]:
+    """Whether a heater channel holds one non-zero value at ``share`` of a long trip.
+
+    Returns ``(stale, value, share of the samples at it)``.
+
+    Examples
+    --------
+    >>> t = np.arange(4000) * 0.1
+    >>> heater_is_stale(np.full(4000, 440.0), t)
+    (True, 440.0, 1.0)
+    >>> heater_is_stale(np.linspace(0.0, 3000.0, 4000), t)[0]
+    False
+    """
+    h = np.asarray(heater_W, dtype=float)
+    t = np.asarray(time_s, dtype=float)
+    finite = h[np.isfinite(h)]
+    if len(finite) == 0 or len(t) < 2 or t[-1] - t[0] < min_s:
+        return False, float("nan"), 0.0
+    values, counts = np.unique(finite, return_counts=True)
+    k = int(np.argmax(counts))
+    frac = float(counts[k] / len(h))
+    return bool(values[k] != 0.0 and frac >= share), float(values[k]), frac
+
+
 def _fill_edges(values: np.ndarray) -> tuple[np.ndarray, int, int]:
     """Fill leading and trailing NaN runs with the nearest finite value."""
     finite = np.flatnonzero(np.isfinite(values))
@@ -165,6 +269,7 @@ def load_bmw_i3_tum(
     encoding: str = "latin-1",
     max_gap_s: float | str | None = "auto",
     interpolate_gaps_s: float | None = None,
+    heater_glitch_step_W: float | None = HEATER_GLITCH_STEP_W,
 ) -> MeasuredDrive:
     """Load one BMW i3 trip of the TU Munich data set.
 
@@ -193,6 +298,10 @@ def load_bmw_i3_tum(
     interpolate_gaps_s : float, optional
         Fill runs of empty cells lasting at most this long [s] by linear interpolation in
         time (noted in ``meta``). Off by default: any empty cell in a used column is an error.
+    heater_glitch_step_W : float or None, optional
+        Rise of the heater reading within one sample that starts a logger glitch [W]
+        (:func:`remove_heater_glitches`; the glitches are replaced by the reading before them
+        and counted in ``meta['heater_glitches']``). None keeps the channel as logged.
 
     Returns
     -------
@@ -216,6 +325,10 @@ def load_bmw_i3_tum(
     - ``speed_mps = Velocity [km/h] / 3.6``;
     - ``heater_power_W = Heating Power LIN [W]`` when the file has it, else
       ``1000 * Heating Power CAN [kW]``; ``ac_power_W = 1000 * AirCon Power [kW]``;
+      bursts of the heater reading that the battery does not see (a rise of more than
+      ``heater_glitch_step_W`` in one sample, back within 3 s) replaced by the reading
+      before them; a heater channel that holds one non-zero value over 90 % of a trip of
+      5 minutes or more is flagged stale (``meta['suspect_channels']``);
     - ``grade`` from the elevation over the distance driven (see
       :func:`evtherm.io.derive.grade_from_elevation`);
     - ``accel_mps2`` is the car's longitudinal acceleration signal (it follows dV/dt closely
@@ -303,6 +416,23 @@ def load_bmw_i3_tum(
         cols["heater_power_W"] = 1000.0 * channel("heater_can")
         origin["heater_power_W"] = found["heater_can"]
         conversions.append(f"heater_power_W = 1000 x '{found['heater_can']}' (kW -> W)")
+    if "heater_power_W" in cols and heater_glitch_step_W is not None:
+        cleaned, n_glitches = remove_heater_glitches(
+            cols["heater_power_W"], cols["time_s"], step_W=float(heater_glitch_step_W)
+        )
+        dt = np.diff(cols["time_s"], append=cols["time_s"][-1])
+        removed_Wh = float(np.nansum((cols["heater_power_W"] - cleaned) * dt) / 3600.0)
+        meta["heater_glitches"] = {"count": n_glitches, "energy_Wh": removed_Wh}
+        if n_glitches:
+            cols["heater_power_W"] = cleaned
+            text = (
+                f"heater_power_W: {n_glitches} glitches of '{origin['heater_power_W']}' (a rise "
+                f"of more than {heater_glitch_step_W:g} W in one sample, back within "
+                f"{HEATER_GLITCH_MAX_S:g} s; {removed_Wh:.1f} Wh) replaced by the reading "
+                "before each"
+            )
+            conversions.append(text)
+            notes.append(text)
     if "ac" in found:
         cols["ac_power_W"] = 1000.0 * channel("ac")
         origin["ac_power_W"] = found["ac"]
@@ -398,6 +528,15 @@ def _quality_checks(cols: dict[str, np.ndarray], found: dict[str, str], notes: l
             "gap filled by linear interpolation (channels may jump at its end)"
         )
     if "heater_power_W" in cols:
+        stale, value, share = heater_is_stale(cols["heater_power_W"], t)
+        if stale:
+            text = (
+                f"heater_power_W ('{found.get('heater_lin', found.get('heater_can'))}') is "
+                f"stale: it reads {value:g} W at {100 * share:.1f} % of the samples; the heater "
+                "signal looks stale in this trip"
+            )
+            notes.append(text)
+            out["suspect_channels"] = {"heater_power_W": text, "aux_power_W": text}
         standstill = v == 0.0
         if standstill.sum() >= 100:  # at least 10 s at 10 Hz
             battery_w = float(np.mean((cols["voltage_V"] * i)[standstill]))
@@ -417,5 +556,5 @@ def _quality_checks(cols: dict[str, np.ndarray], found: dict[str, str], notes: l
                     "in this trip"
                 )
                 notes.append(text)
-                out["suspect_channels"] = {"heater_power_W": text, "aux_power_W": text}
+                out.setdefault("suspect_channels", {"heater_power_W": text, "aux_power_W": text})
     return out
