@@ -12,6 +12,8 @@ piecewise-linear share, restated here as interpolation between two points):
   (1 without a table); ``R(T, SOC) = R_ref * arrhenius * soc_factor``;
 - open-circuit voltage: ``U_oc(T) = U_oc(T_ref) + dU/dT*(T - T_ref)`` with ``dU/dT = -C_entrop``;
 - pressure ``101325*(1 - 2.25577e-5*h)^5.25588`` Pa, density ``p/(287.05*(T_amb + 273))``;
+- rolling resistance in the cold: ``mu(T_amb) = mu*max(0, 1 + k*(T_ref - T_amb))``, and the
+  road-load form's ``A`` by the same factor;
 - battery-side power ``P_w/eps + c0 + c1*|P_w| + c2*P_w^2`` (eps by the sign of the force,
   ``eps_regen > 1``: the model notes' Eq. 13);
 - temperature derating, charge taper (0 at 100 % SOC), discharge taper (to a floor fraction);
@@ -34,6 +36,11 @@ def arrhenius(temperature_C, activation_J_mol, reference_C):
     return math.exp(
         activation_J_mol / R_GAS * (1.0 / (temperature_C + KELVIN) - 1.0 / (reference_C + KELVIN))
     )
+
+
+def rolling_factor(ambient_C, per_K, reference_C):
+    """Rolling resistance at ``ambient_C`` relative to the reference temperature's."""
+    return max(0.0, 1.0 + per_K * (reference_C - ambient_C))
 
 
 def soc_factor(soc_pct, points_soc_pct, points_factor):

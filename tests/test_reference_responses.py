@@ -279,6 +279,8 @@ ALONE = {
                   "battery.reference_temperature_C": 20.0},
     "ocv_shift": {"battery.ocv_temperature_shift": 1.0, "thermal.entropic_V_K": 0.05},
     "air_density": {"vehicle.air_density_from_ambient": 1.0, "vehicle.elevation_m": 300.0},
+    "rolling_cold": {"vehicle.rolling_resistance": 0.012, "vehicle.rolling_resistance_per_K": 0.03,
+                     "vehicle.rolling_reference_temperature_C": 22.0},
     "accessory": {"powertrain.accessory_power_W": 700.0},
     "losses": {"powertrain.loss_noload_W": 350.0, "powertrain.loss_linear": 0.03,
                "powertrain.loss_quadratic_per_W": 1.5e-6},
@@ -299,20 +301,27 @@ ALONE["air_density_road_load"] = {
     **ALONE["air_density"], "vehicle.road_load_A_N": 130.0,
     "vehicle.road_load_B_N_per_mps": 1.5, "vehicle.road_load_C_N_per_mps2": 0.45,
 }  # fmt: skip
+# the road-load form: its A term rises in the cold by the same factor
+ALONE["rolling_cold_road_load"] = {
+    **ALONE["rolling_cold"], "vehicle.road_load_A_N": 130.0,
+    "vehicle.road_load_B_N_per_mps": 1.5, "vehicle.road_load_C_N_per_mps2": 0.45,
+}  # fmt: skip
 
 
-def _force_params(p, rho):
+def _force_params(p, rho, ambient):
     v = p.vehicle
+    cold = ref.rolling_factor(ambient, v.rolling_resistance_per_K,
+                              v.rolling_reference_temperature_C)  # fmt: skip
     flat = {
         "vehicle.mass_kg": v.mass_kg, "vehicle.gravity_m_s2": v.gravity_m_s2,
         "vehicle.rotating_mass_factor": v.rotating_mass_factor,
-        "vehicle.rolling_resistance": v.rolling_resistance,
+        "vehicle.rolling_resistance": v.rolling_resistance * cold,
         "vehicle.drag_coefficient": v.drag_coefficient,
         "vehicle.frontal_area_m2": v.frontal_area_m2,
         "vehicle.air_density_kg_m3": rho,
     }  # fmt: skip
     if v.uses_road_load:
-        flat |= {"vehicle.road_load_A_N": v.road_load_A_N,
+        flat |= {"vehicle.road_load_A_N": v.road_load_A_N * cold,
                  "vehicle.road_load_B_N_per_mps": v.road_load_B_N_per_mps,
                  "vehicle.road_load_C_N_per_mps2": v.road_load_C_N_per_mps2 * rho
                  / v.air_density_kg_m3}  # fmt: skip
@@ -347,7 +356,9 @@ def test_each_response_in_a_whole_run_row_by_row(case):
         else:
             rho = veh.air_density_kg_m3
         speed = float(cyc.speed_mps[j])
-        force = refm.force_N(_force_params(p, rho), speed, float(accel[j]), float(cyc.grade[j]))
+        force = refm.force_N(
+            _force_params(p, rho, ambient), speed, float(accel[j]), float(cyc.grade[j])
+        )
         demand = ref.battery_power(
             force, speed, pt.efficiency_drive, pt.efficiency_regen, pt.loss_noload_W,
             pt.loss_linear, pt.loss_quadratic_per_W,

@@ -173,6 +173,12 @@ def test_limit_current_meets_the_power_exactly():
         ({"powertrain.loss_quadratic_per_W": -1e-6}, "powertrain.loss_quadratic_per_W"),
         ({"powertrain.loss_linear": -1.3}, "powertrain.loss_linear"),
         ({"vehicle.air_density_from_ambient": 2.0}, "vehicle.air_density_from_ambient"),
+        ({"vehicle.rolling_resistance_per_K": -0.01}, "vehicle.rolling_resistance_per_K"),
+        ({"vehicle.rolling_resistance_per_K": 0.5}, "vehicle.rolling_resistance_per_K"),
+        (
+            {"vehicle.rolling_reference_temperature_C": 99.0},
+            "vehicle.rolling_reference_temperature_C",
+        ),
         ({"battery.ocv_temperature_shift": 0.5}, "battery.ocv_temperature_shift"),
         ({"battery.charge_power_limit_W": -1.0}, "battery.charge_power_limit_W"),
         ({"battery.limit_cold_C": 20.0}, "battery.limit_warm_C"),

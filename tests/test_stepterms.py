@@ -165,6 +165,9 @@ def test_row_with_every_term_on_equals_the_numpy_chain(term):
             "battery.discharge_power_limit_W": RNG.uniform(3e4, 1.2e5),
             "vehicle.air_density_from_ambient": 1.0,
             "vehicle.elevation_m": RNG.uniform(0, 2500),
+            "vehicle.rolling_resistance": RNG.uniform(0.005, 0.02),
+            "vehicle.rolling_resistance_per_K": RNG.uniform(0, 0.04),
+            "vehicle.rolling_reference_temperature_C": RNG.uniform(15, 30),
             "powertrain.loss_noload_W": RNG.uniform(0, 600),
             "powertrain.loss_linear": RNG.uniform(0, 0.08),
             "powertrain.loss_quadratic_per_W": RNG.uniform(0, 3e-6),
@@ -191,7 +194,7 @@ def test_row_with_every_term_on_equals_the_numpy_chain(term):
         # the NumPy chain
         b = p.battery
         want_rho = float(air_density_kg_m3(ambient, h if own else p.vehicle.elevation_m))
-        want_force = float(vehicle_force(p.vehicle, speed, accel, grade, 0.0, want_rho))
+        want_force = float(vehicle_force(p.vehicle, speed, accel, grade, 0.0, want_rho, ambient))
         want_factor = float(arrhenius_factor(temperature, b.activation_energy_J_mol, 25.0))
         want_factor *= float(soc_resistance_factor(soc, *b.resistance_soc()))
         want_u = float(open_circuit_voltage_at_temperature_V(

@@ -213,7 +213,10 @@ def steady_state_table(params: Params, speeds_kmh) -> dict[str, np.ndarray]:
     """
     v = np.asarray(speeds_kmh, dtype=float) / KMH_PER_MPS
     rho = drive_air_density_kg_m3(params.vehicle, params.thermal.ambient_C)
-    force = vehicle_force(params.vehicle, v, np.zeros_like(v), air_density_kg_m3=rho)
+    force = vehicle_force(
+        params.vehicle, v, np.zeros_like(v), air_density_kg_m3=rho,
+        ambient_C=params.thermal.ambient_C,
+    )  # fmt: skip
     pt = params.powertrain
     power = battery_power_W(
         force, v, pt.efficiency_drive, pt.efficiency_regen, pt.loss_noload_W, pt.loss_linear,

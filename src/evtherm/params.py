@@ -81,6 +81,13 @@ class VehicleParams:
     form the drag coefficient ``C`` is taken as measured at ``air_density_kg_m3`` and scales with
     ``rho/air_density_kg_m3``.
 
+    ``rolling_resistance_per_K`` (0 = off) makes the rolling resistance rise in the cold:
+    ``mu(T_amb) = mu * max(0, 1 + rolling_resistance_per_K*(rolling_reference_temperature_C -
+    T_amb))`` (:func:`evtherm.vehicle.rolling_temperature_factor`); in the road-load form the
+    constant term ``A`` takes the same factor. ISO 28580 corrects tyre rolling-resistance
+    measurements by 0.008 per K around 25 C; the i3 trips give 0.028 per K for tyres and
+    drivetrain together (docs/validation.md).
+
     ``interval_speed = 1`` computes each step's force and power from the mean speed and the
     acceleration of the interval the step is held over, so that the inertia power integrates
     to the kinetic-energy change at any step; 0 (the default, the paper) uses the sample speed
@@ -100,6 +107,8 @@ class VehicleParams:
     air_density_from_ambient: float = 0.0
     elevation_m: float = 0.0
     interval_speed: float = 0.0
+    rolling_resistance_per_K: float = 0.0
+    rolling_reference_temperature_C: float = 25.0
 
     def validate(self) -> None:
         _positive("vehicle.mass_kg", self.mass_kg)
@@ -123,6 +132,13 @@ class VehicleParams:
         _flag("vehicle.air_density_from_ambient", self.air_density_from_ambient)
         _within("vehicle.elevation_m", self.elevation_m, -500.0, 9000.0)
         _flag("vehicle.interval_speed", self.interval_speed)
+        _within("vehicle.rolling_resistance_per_K", self.rolling_resistance_per_K, 0.0, 0.1)
+        _within(
+            "vehicle.rolling_reference_temperature_C",
+            self.rolling_reference_temperature_C,
+            -40.0,
+            60.0,
+        )
 
     @property
     def uses_road_load(self) -> bool:
@@ -509,6 +525,8 @@ class Params:
             out |= {"vehicle.air_density_from_ambient", "vehicle.elevation_m"}
         if not v.interval_speed:
             out.add("vehicle.interval_speed")
+        if v.rolling_resistance_per_K == 0.0:
+            out |= {"vehicle.rolling_resistance_per_K", "vehicle.rolling_reference_temperature_C"}
         for key in ("loss_noload_W", "loss_linear", "loss_quadratic_per_W", "accessory_power_W"):
             if getattr(pt, key) == 0.0:
                 out.add(f"powertrain.{key}")

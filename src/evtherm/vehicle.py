@@ -257,29 +257,77 @@ def road_load_force(
     return constant_N + linear_N + quadratic_N + inertia_N + grade_N
 
 
+def rolling_temperature_factor(vehicle, ambient_C: ArrayLike) -> np.ndarray | float:
+    """Rolling resistance at the ambient relative to its value at the reference temperature.
+
+    Parameters
+    ----------
+    vehicle : evtherm.params.VehicleParams
+        Its ``rolling_resistance_per_K`` (k, 0 = off) and ``rolling_reference_temperature_C``
+        (T_ref).
+    ambient_C : array_like
+        Ambient temperature [C].
+
+    Returns
+    -------
+    numpy.ndarray or float
+        ``max(0, 1 + k (T_ref - T_amb))`` (1.0 when k = 0).
+
+    Notes
+    -----
+    Tyres roll harder in the cold (stiffer rubber, more hysteresis), and a cold drivetrain
+    adds oil drag. ISO 28580 corrects rolling-resistance measurements to 25 C by 0.008 per K
+    for passenger-car tyres; the BMW i3 trips give 0.028 per K for tyres and drivetrain
+    together (docs/validation.md, "Issue 11").
+
+    Examples
+    --------
+    >>> from evtherm.params import VehicleParams
+    >>> cold = VehicleParams(rolling_resistance_per_K=0.01)
+    >>> round(float(rolling_temperature_factor(cold, 5.0)), 6)
+    1.2
+    """
+    per_K = vehicle.rolling_resistance_per_K
+    if per_K == 0.0:
+        return 1.0
+    out = np.maximum(
+        0.0, 1.0 + per_K * (vehicle.rolling_reference_temperature_C - np.asarray(ambient_C, float))
+    )
+    return out[()] if out.ndim == 0 else out
+
+
 def vehicle_force(
-    vehicle, speed_mps, accel_mps2, grade=0.0, wind_speed_mps=0.0, air_density_kg_m3=None
+    vehicle,
+    speed_mps,
+    accel_mps2,
+    grade=0.0,
+    wind_speed_mps=0.0,
+    air_density_kg_m3=None,
+    ambient_C=None,
 ) -> np.ndarray:
     """Force for a :class:`evtherm.params.VehicleParams`, by physical or road-load form.
 
     ``air_density_kg_m3`` (array or float), when given, replaces the constant
     ``vehicle.air_density_kg_m3``: in the physical form it is rho of the drag; in the road-load
     form the coefficient C scales by ``rho/vehicle.air_density_kg_m3`` (C as measured at that
-    density). See :func:`drive_air_density_kg_m3`.
+    density). See :func:`drive_air_density_kg_m3`. ``ambient_C`` (array or float), when given,
+    scales the rolling resistance (the road-load form's A) by
+    :func:`rolling_temperature_factor`; None leaves it at its reference value.
     """
+    cold = 1.0 if ambient_C is None else rolling_temperature_factor(vehicle, ambient_C)
     if vehicle.uses_road_load:
         load_c = vehicle.road_load_C_N_per_mps2
         if air_density_kg_m3 is not None:
             load_c = load_c * (np.asarray(air_density_kg_m3, float) / vehicle.air_density_kg_m3)
         return road_load_force(
             speed_mps, accel_mps2, vehicle.mass_kg, vehicle.rotating_mass_factor,
-            vehicle.road_load_A_N, vehicle.road_load_B_N_per_mps, load_c,
+            vehicle.road_load_A_N * cold, vehicle.road_load_B_N_per_mps, load_c,
             vehicle.gravity_m_s2, grade, wind_speed_mps,
         )  # fmt: skip
     rho = vehicle.air_density_kg_m3 if air_density_kg_m3 is None else air_density_kg_m3
     return traction_force(
         speed_mps, accel_mps2, vehicle.mass_kg, vehicle.rotating_mass_factor,
-        vehicle.rolling_resistance, vehicle.drag_coefficient, vehicle.frontal_area_m2,
+        vehicle.rolling_resistance * cold, vehicle.drag_coefficient, vehicle.frontal_area_m2,
         rho, vehicle.gravity_m_s2, grade, wind_speed_mps,
     )  # fmt: skip
 

@@ -282,6 +282,8 @@ V_LOSS_QUADRATIC = _V.slot("V_LOSS_QUADRATIC", "powertrain.loss_quadratic_per_W"
 V_ACCESSORY_W = _V.slot("V_ACCESSORY_W", "powertrain.accessory_power_W")
 V_AIR_FROM_AMBIENT = _V.slot("V_AIR_FROM_AMBIENT", "vehicle.air_density_from_ambient")
 V_ELEVATION_M = _V.slot("V_ELEVATION_M", "vehicle.elevation_m")
+V_ROLLING_PER_K = _V.slot("V_ROLLING_PER_K", "vehicle.rolling_resistance_per_K")
+V_ROLLING_REF_C = _V.slot("V_ROLLING_REF_C", "vehicle.rolling_reference_temperature_C")
 N_VEHICLE = _V.size
 
 #: Every slot of the packed vectors, in order: the one table the packers are generated from.
@@ -327,9 +329,13 @@ FAST_KEYS: dict[str, tuple[str, int | None]] = {
     K_HEATER_MAX, K_AC_MAX, K_CAB_SHARE, K_INV_CAB_SHARE, K_TO_PACK, K_HEATER_COP,
     K_HEATER_COP_SLOPE, K_AC_COP, K_AC_COP_SLOPE, K_CAB_INITIAL,
 ) = range(73)  # fmt: skip
+#: the rolling resistance against the ambient: relative rise per K below the reference [1/K]
+#: and the reference [C]
+K_ROLLING_PER_K = 73
+K_ROLLING_REF_C = 74
 #: the resistance against SOC: on/off, then ``RSOC_POINTS`` SOC points, factors and slopes of
 #: the segment starting at each point (0 for the last and the repeated ones)
-K_RSOC_ON = 73
+K_RSOC_ON = 75
 K_RSOC_X0 = K_RSOC_ON + 1
 K_RSOC_F0 = K_RSOC_X0 + RSOC_POINTS
 K_RSOC_S0 = K_RSOC_F0 + RSOC_POINTS

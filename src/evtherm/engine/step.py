@@ -116,6 +116,8 @@ from .layout import (
     K_RESPONSIVE,
     K_ROAD,
     K_ROLLING,
+    K_ROLLING_PER_K,
+    K_ROLLING_REF_C,
     K_RSOC_F0,
     K_RSOC_ON,
     K_RSOC_S0,
@@ -207,6 +209,8 @@ from .layout import (
     V_ROAD_LOAD_A,
     V_ROAD_LOAD_B,
     V_ROAD_LOAD_C,
+    V_ROLLING_PER_K,
+    V_ROLLING_REF_C,
     V_ROLLING_RESISTANCE,
     V_ROTATING_MASS_FACTOR,
 )
@@ -222,7 +226,8 @@ STEP_FUNCTIONS = (
     "run_constants", "row", "advance", "distance_step",
     # responses to temperature and load (issue 11)
     "exp_small", "resistance_factor", "soc_knot", "soc_factor", "ocv_at_temperature",
-    "pressure_at_elevation", "air_density", "drive_power", "derating", "charge_limit",
+    "pressure_at_elevation", "air_density", "rolling_factor", "drive_power", "derating",
+    "charge_limit",
     "discharge_limit", "current_at_power", "limit_current", "below_cutoff", "responsive_terms",
     # the cabin and its climate control (issue 12)
     "hvac_cop", "cabin_terms", "cabin_eta", "cabin_phi", "cabin_step",
@@ -576,6 +581,13 @@ def air_density(ambient_C, pressure_Pa):
     return pressure_Pa / (AIR_GAS_CONSTANT_J_KG_K * (ambient_C + KELVIN_OFFSET))
 
 
+def rolling_factor(ambient_C, per_K, reference_C):
+    """Rolling resistance at the ambient relative to its value at the reference,
+    ``max(0, 1 + per_K (T_ref - T_amb))``. Twin: :func:`evtherm.vehicle.rolling_temperature_factor`.
+    """
+    return max_of(0.0, 1.0 + per_K * (reference_C - ambient_C))
+
+
 def drive_power(force, speed, inv_eff_drive, inv_eff_regen, loss_noload_W, loss_linear,
                 loss_quadratic_per_W):  # fmt: skip
     """Battery-side drive power ``F*V/eps + c0 + c1*|F*V| + c2*(F*V)^2`` [W]: the paper's
@@ -825,6 +837,8 @@ def run_constants(scalars, vehicle, c, stride, lane):
     c[K_PRESSURE * stride + lane] = pressure_at_elevation(vehicle[V_ELEVATION_M])
     c[K_AIR_DENSITY * stride + lane] = vehicle[V_AIR_DENSITY]
     c[K_INV_AIR_DENSITY * stride + lane] = 1.0 / vehicle[V_AIR_DENSITY]
+    c[K_ROLLING_PER_K * stride + lane] = vehicle[V_ROLLING_PER_K]
+    c[K_ROLLING_REF_C * stride + lane] = vehicle[V_ROLLING_REF_C]
     # the cabin and its climate control (issue 12)
     cabin = scalars[P_HVAC_ENABLED] != 0.0
     c[K_CABIN * stride + lane] = 1.0 if cabin else 0.0
@@ -862,6 +876,7 @@ def responsive_terms(scalars, vehicle):
         | (vehicle[V_LOSS_NOLOAD_W] != 0.0)
         | (vehicle[V_LOSS_LINEAR] != 0.0)
         | (vehicle[V_LOSS_QUADRATIC] != 0.0)
+        | (vehicle[V_ROLLING_PER_K] != 0.0)
     )
 
 
@@ -920,6 +935,7 @@ def row(
         load_b = 0.0
         load_c = 0.0
     drag = c[K_DRAG * stride + lane]
+    rolling = c[K_ROLLING * stride + lane]
     r_batt = c[K_R_BATT * stride + lane]
     r_heat = c[K_R_HEAT * stride + lane]
     if responsive:
@@ -940,12 +956,19 @@ def row(
         drag = drag_ambient if from_ambient else drag
         load_c_ambient = load_c * (rho_ambient * c[K_INV_AIR_DENSITY * stride + lane])
         load_c = load_c_ambient if from_ambient else load_c
+        # rolling resistance in the cold: one factor for M g mu and for the road-load A
+        # (x*1.0 is x: with the term off the force is unchanged to the bit)
+        cold = rolling_factor(
+            ambient, c[K_ROLLING_PER_K * stride + lane], c[K_ROLLING_REF_C * stride + lane]
+        )
+        rolling = rolling * cold
+        load_a = load_a * cold
     else:
         factor = 1.0
         rho = c[K_AIR_DENSITY * stride + lane]
     force = traction_force(
         speed, accel, sin_grade, cos_grade, wind, road_load, c[K_INERTIA * stride + lane],
-        c[K_WEIGHT * stride + lane], c[K_ROLLING * stride + lane], drag, load_a, load_b, load_c,
+        c[K_WEIGHT * stride + lane], rolling, drag, load_a, load_b, load_c,
     )  # fmt: skip
     if responsive:
         traction = drive_power(

@@ -1091,6 +1091,8 @@ def loss_model(drives: Sequence[DriveArrays], params: Params):
     coefficient of ``M mu``), ``x_drag`` (``A_f rho V|V|/2``, the coefficient of ``C_D``),
     ``x_a`` (1 while moving), ``x_b`` (``V``), ``x_c`` (``V|V| rho/rho_ref``).
     """
+    from ..vehicle import rolling_temperature_factor
+
     veh = params.vehicle
     v, a = row_motion(drives, params)
     grade, _ = concat(drives, "grade")
@@ -1098,15 +1100,19 @@ def loss_model(drives: Sequence[DriveArrays], params: Params):
     rho = _air_density(drives, params)
     rho_arr = np.full_like(v, veh.air_density_kg_m3) if rho is None else rho
     moving = v > 0
+    ambient = np.concatenate(ambient_series(drives, params))
+    # the rolling resistance at the ambient, as the engine takes it (1 with the term off)
+    cold = rolling_temperature_factor(veh, ambient)
     return {
         "v": v,
         "u": _voltage(drives, params),
         "aux": _aux_power(drives),
         "rho": rho,
+        "ambient": ambient,
         "x_mass": veh.rotating_mass_factor * a + veh.gravity_m_s2 * np.sin(alpha),
-        "x_rolling": np.where(moving, veh.gravity_m_s2 * np.cos(alpha), 0.0),
+        "x_rolling": np.where(moving, veh.gravity_m_s2 * np.cos(alpha) * cold, 0.0),
         "x_drag": 0.5 * veh.frontal_area_m2 * rho_arr * v * np.abs(v),
-        "x_a": np.where(moving, 1.0, 0.0),
+        "x_a": np.where(moving, 1.0 * cold, 0.0),
         "x_b": v,
         "x_c": v * np.abs(v) * (rho_arr / veh.air_density_kg_m3),
     }
@@ -1126,7 +1132,9 @@ def model_power_current(drives: Sequence[DriveArrays], params: Params) -> np.nda
     pieces = loss_model(drives, params)
     _, a = row_motion(drives, params)
     grade, _ = concat(drives, "grade")
-    force = vehicle_force(params.vehicle, pieces["v"], a, grade, 0.0, pieces["rho"])
+    force = vehicle_force(
+        params.vehicle, pieces["v"], a, grade, 0.0, pieces["rho"], pieces["ambient"]
+    )
     pt = params.powertrain
     power = battery_power_W(force, pieces["v"], pt.efficiency_drive, pt.efficiency_regen,
                             pt.loss_noload_W, pt.loss_linear, pt.loss_quadratic_per_W)  # fmt: skip
