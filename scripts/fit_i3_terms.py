@@ -19,8 +19,9 @@ Reads the TU Munich trips in place (``evtherm.io.load_bmw_i3_tum``, averaged to 
    against the logged SOC;
 3. **losses**: the measured terminal power minus the logged heater and A/C power against the
    wheel power from speed and grade, ``P_b - P_hvac = P0 + P_w + c1 |P_w| + c2 P_w^2`` with
-   ``P_w = (k M a + M g (mu cos + sin) + 1/2 rho C_D A_f v^2) v`` (``rho`` from the ambient
-   temperature and the logged elevation), ``mu``, ``C_D``, ``P0``, ``c1``, ``c2`` free;
+   ``P_w = (k M a + M g (mu f(T_amb) cos + sin) + 1/2 rho C_D A_f v^2) v`` (``rho`` from the
+   ambient temperature and the logged elevation; ``f = 1 + k_T (25 C - T_amb)`` the rolling
+   resistance in the cold), ``mu``, ``C_D``, ``M``, ``P0``, ``c1``, ``c2``, ``k_T`` free;
 
 everything on the fit trips of ``docs/validation.md`` (summer A01, A03, ..., A23; winter B02,
 B05, B11, B16, B18, B20, B22, B24), and evaluates every trip from speed with this script's own
@@ -62,11 +63,13 @@ WINTER_VAL = [f"TripB{n}" for n in ("03", "06", "13", "17", "19", "21", "23")]
 PRESET = ROOT / "src" / "evtherm" / "presets" / "bmw-i3-60ah.toml"
 #: imposed vehicle values (identify_i3_base.toml)
 MASS_KG, K_ROT, AREA_M2, G = 1300.0, 1.05, 2.38, 9.81
-LOSS_NAMES = ("P0_W", "c1", "c2_per_MW", "mu", "C_D", "M_kg")
-LOSS_X0 = (300.0, 0.05, 1.0, 0.008, 0.25, 1300.0)
-LOSS_LO = (0.0, 0.0, 0.0, 0.0, 0.1, 1100.0)
-LOSS_HI = (3000.0, 0.5, 20.0, 0.03, 0.6, 2000.0)
-LOSS_SCALE = (100.0, 0.05, 1.0, 0.002, 0.05, 50.0)
+LOSS_NAMES = ("P0_W", "c1", "c2_per_MW", "mu", "C_D", "M_kg", "k_T_per_K")
+LOSS_X0 = (300.0, 0.05, 1.0, 0.008, 0.25, 1300.0, 0.0)
+LOSS_LO = (0.0, 0.0, 0.0, 0.0, 0.1, 1100.0, 0.0)
+LOSS_HI = (3000.0, 0.5, 20.0, 0.03, 0.6, 2000.0, 0.1)
+LOSS_SCALE = (100.0, 0.05, 1.0, 0.002, 0.05, 50.0, 0.01)
+#: reference temperature of the rolling resistance's temperature factor [C] (ISO 28580's)
+ROLLING_REF_C = 25.0
 ENERGY_WEIGHT = 30.0
 #: Points of the resistance-SOC factor fitted jointly with the Arrhenius law (the steps span
 #: 30.6-88.0 % SOC), and the point where it is 1
@@ -249,13 +252,15 @@ def air_density(trip: dict) -> np.ndarray:
 
 def wheel_power(p: np.ndarray, trip: dict) -> np.ndarray:
     mu, c_d, mass_kg = p[3], p[4], p[5]
+    k_t = p[6] if len(p) > 6 else 0.0
+    cold = np.maximum(0.0, 1.0 + k_t * (ROLLING_REF_C - trip["T_amb"]))
     v, g = trip["v"], trip["grade"]
     hyp = np.sqrt(1.0 + g * g)
     moving = v > 0
     force = (
         K_ROT * mass_kg * trip["a"]
         + mass_kg * G * g / hyp
-        + np.where(moving, mass_kg * G * mu / hyp, 0.0)
+        + np.where(moving, mass_kg * G * mu * cold / hyp, 0.0)
         + 0.5 * c_d * AREA_M2 * air_density(trip) * v * v
     )
     return force * v
@@ -506,6 +511,18 @@ def write_preset(p, se, r, curve, fit_names, soc_table=None) -> None:
             "air_density_kg_m3": {
                 "value": 1.2,
                 "source": "used only with air_density_from_ambient = 0",
+            },
+            "rolling_resistance_per_K": {
+                "value": float(p[6]),
+                "source": fitted(
+                    6,
+                    "loss fit, rise of the rolling resistance per K below 25 C (tyres and "
+                    "drivetrain; ISO 28580 gives 0.008/K for the tyres alone)",
+                ),
+            },
+            "rolling_reference_temperature_C": {
+                "value": ROLLING_REF_C,
+                "source": "reference of the loss fit (ISO 28580's 25 C)",
             },
             "air_density_from_ambient": {
                 "value": 1.0,
