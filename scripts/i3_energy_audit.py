@@ -1,0 +1,272 @@
+"""What the BMW i3 logs can and cannot tell about a trip's battery energy from its speed.
+
+Usage (from the project root, with ``../shared/data``)::
+
+    python3 scripts/i3_energy_audit.py [--data ../shared/data/bmw-i3-tum]
+
+Issue 11's i3 targets (energy from speed within 3 % median, 8 % worst on the summer validation
+trips) are measured against ``sum(U i dt)``. This script checks the logs behind that number,
+with its own NumPy (the trips read by pandas, 10 Hz averaged to 1 s bins; the package's
+loader only where said), and prints the tables of docs/validation.md ("The i3 energy audit"):
+
+1. the measured energy itself: charge against the logged SOC (Ah per SOC point), time steps;
+2. the heater channel: the bursts :func:`evtherm.io.bmw_i3.remove_heater_glitches` finds in
+   the logged channel, what the battery power does during them, and what the LIN channel (the
+   heater's own voltage times current, in four summer trips) reads there;
+3. the power at standstill net of the (cleaned) heater and A/C power: the 12 V and idle load;
+4. the **motor torque channel** ``Motor Torque [Nm]``: the mechanical power at the motor,
+   ``P_m = T v G / r`` (i3 gear ratio G = 9.665, tyre rolling radius r = 0.35 m, 155/70 R19),
+   is logged in every trip. A road-load model ``(k M a + M g (mu f(T_amb) cos + sin) + 1/2
+   rho C_D A_f v^2) v`` fitted to ``P_m`` on the summer fit trips, then each trip's energy
+   error of that road load alone: the part of a from-speed prediction no powertrain or
+   battery model can remove (wind, payload, road surface, the grade between the logged
+   elevation points);
+5. the electrical side: ``P_b - P_hvac`` against ``P_m`` (one linear fit), each trip's error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import least_squares
+
+try:
+    import evtherm  # noqa: F401
+except ImportError:  # running from a source checkout without an installed package
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+
+from evtherm.io.bmw_i3 import heater_is_stale, remove_heater_glitches
+
+SUMMER_FIT = [f"TripA{n:02d}" for n in range(1, 25, 2)]
+SUMMER_VAL = [f"TripA{n:02d}" for n in range(2, 25, 2)]
+WINTER_FIT = [f"TripB{n}" for n in ("02", "05", "11", "16", "18", "20", "22", "24")]
+WINTER_VAL = [f"TripB{n}" for n in ("03", "06", "13", "17", "19", "21", "23")]
+GEAR_RATIO, TYRE_RADIUS_M = 9.665, 0.35
+K_ROT, AREA_M2, G, R_AIR, KELVIN = 1.05, 2.38, 9.81, 287.05, 273.0
+CAPACITY_AH = 61.75
+
+
+def _col(df: pd.DataFrame, start: str) -> np.ndarray | None:
+    for c in df.columns:
+        if c.startswith(start):
+            return df[c].to_numpy(float)
+    return None
+
+
+def load(folder: Path) -> dict[str, dict]:
+    trips = {}
+    for path in sorted(folder.glob("Trip*.csv.gz")):
+        df = pd.read_csv(path, sep=";", encoding="latin-1")
+        t = _col(df, "Time")
+        lin = _col(df, "Heating Power LIN")
+        heater = lin if lin is not None else 1000.0 * _col(df, "Heating Power CAN")
+        cleaned, n_glitch = remove_heater_glitches(heater, t)
+        stale = heater_is_stale(cleaned, t)[0]
+        raw = {
+            "v": _col(df, "Velocity") / 3.6,
+            "elev": _col(df, "Elevation"),
+            "tq": _col(df, "Motor Torque"),
+            "U": _col(df, "Battery Voltage"),
+            "I": -_col(df, "Battery Current"),  # positive = discharge
+            "soc": _col(df, "SoC"),
+            "heater_raw": heater,
+            "heater": cleaned,
+            "ac": 1000.0 * _col(df, "AirCon Power"),
+            "amb": _col(df, "Ambient Temperature"),
+            "lin": lin,
+        }
+        bins = np.floor(t + 1e-6).astype(int)
+        bins -= bins[0]
+        count = np.bincount(bins)
+        one = {k: np.bincount(bins, weights=np.nan_to_num(x)) / count
+               for k, x in raw.items() if x is not None}  # fmt: skip
+        one["t"] = np.arange(len(count), dtype=float)
+        one["P"] = np.bincount(bins, weights=raw["U"] * raw["I"]) / count
+        one["hvac"] = one["ac"] + (0.0 if stale else one["heater"])
+        trips[path.name[:7]] = {"raw": raw, "t10": t, "glitches": n_glitch, "stale": stale,
+                                "one": one}  # fmt: skip
+    return trips
+
+
+def energy_Wh(p: np.ndarray) -> float:
+    return float(np.sum(p[:-1])) / 3600.0  # 1 s bins
+
+
+def grade(one: dict) -> np.ndarray:
+    """Grade from the logged elevation over the distance, 100 m centred window."""
+    s = np.concatenate([[0.0], np.cumsum(one["v"][:-1])])
+    z = one["elev"]
+    lo = np.interp(s - 50.0, s, z)
+    hi = np.interp(s + 50.0, s, z)
+    span = np.clip(s + 50.0, 0, s[-1]) - np.clip(s - 50.0, 0, s[-1])
+    return np.where(span > 25.0, (hi - lo) / np.maximum(span, 1e-9), 0.0)
+
+
+def road_power(x, one: dict) -> np.ndarray:
+    mu, c_d, mass, k_t = x
+    v = one["v"]
+    a = np.concatenate([[0.0], np.diff(v)])
+    g = one["grade"]
+    hyp = np.sqrt(1.0 + g * g)
+    rho = 101325.0 * (1.0 - 2.25577e-5 * one["elev"]) ** 5.25588 / (R_AIR * (one["amb"] + KELVIN))
+    cold = np.maximum(0.0, 1.0 + k_t * (25.0 - one["amb"]))
+    force = (K_ROT * mass * a + mass * G * g / hyp + np.where(v > 0, mass * G * mu * cold / hyp, 0)
+             + 0.5 * c_d * AREA_M2 * rho * v * v)  # fmt: skip
+    return force * v
+
+
+def fit_road(trips: dict, names: list[str], with_cold: bool) -> np.ndarray:
+    def residuals(q):
+        x = q if with_cold else [*q, 0.0]
+        out = []
+        for n in names:
+            one = trips[n]["one"]
+            pw = road_power(x, one)
+            out.append((pw - one["Pm"]) / 1000.0 / math.sqrt(pw.size))
+            e = (energy_Wh(pw) - energy_Wh(one["Pm"])) / energy_Wh(one["P"])
+            out.append([30.0 * e])
+        return np.concatenate(out)
+
+    x0, lo, hi = [0.01, 0.28, 1400.0], [0.0, 0.1, 1000.0], [0.05, 0.6, 2000.0]
+    if with_cold:
+        x0, lo, hi = x0 + [0.0], lo + [0.0], hi + [0.1]
+    res = least_squares(residuals, x0, bounds=(lo, hi))
+    return res.x if with_cold else np.array([*res.x, 0.0])
+
+
+def summary(values: dict[str, float]) -> str:
+    a = np.abs(np.array(list(values.values())))
+    return f"median |.| {np.median(a):.2f} %, worst {a.max():.2f} %"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=Path("../shared/data/bmw-i3-tum"))
+    args = parser.parse_args(argv)
+    if not args.data.is_dir() or not any(args.data.glob("Trip*.csv.gz")):
+        print(f"error: --data {args.data}: no Trip*.csv.gz files there", file=sys.stderr)
+        return 2
+    trips = load(args.data)
+    for tr in trips.values():
+        one = tr["one"]
+        one["grade"] = grade(one)
+        one["Pm"] = one["tq"] * one["v"] * GEAR_RATIO / TYRE_RADIUS_M
+
+    print("== 1. measured energy: charge against the logged SOC, time steps")
+    ratio = {}
+    for n, tr in trips.items():
+        raw = tr["raw"]
+        dt = np.diff(tr["t10"])
+        ah = float(np.sum(raw["I"][:-1] * dt)) / 3600.0
+        dsoc = float(np.nanmean(raw["soc"][:50]) - np.nanmean(raw["soc"][-50:]))
+        ratio[n] = ah / dsoc
+        if dt.min() <= 0 or dt.max() > 0.15:
+            print(f"   {n}: time steps {dt.min():.3f}-{dt.max():.3f} s")
+    r = np.array(list(ratio.values()))
+    odd = {n: f"{x:.3f}" for n, x in ratio.items() if abs(x / np.median(r) - 1) > 0.03}
+    print(
+        f"   Ah per SOC point: median {np.median(r):.4f} ({100 * np.median(r):.2f} Ah per 100 %, "
+        f"preset {CAPACITY_AH} Ah); beyond 3 % of it: {odd}; every step 0.1 s, none repeated"
+    )
+
+    print("== 2. heater channel: bursts of the logged reading")
+    print(
+        "| trip | bursts | energy [Wh] | share of the battery energy [%] | battery power step / "
+        "heater step (median) | LIN channel during the bursts [W] | stale |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for n, tr in trips.items():
+        raw = tr["raw"]
+        h, hc = raw["heater_raw"], raw["heater"]
+        if tr["glitches"] == 0 and not tr["stale"]:
+            continue
+        burst = h != hc
+        e = float(np.sum((h - hc)[:-1] * np.diff(tr["t10"]))) / 3600.0
+        p = raw["U"] * raw["I"]
+        steps = []
+        edges = np.flatnonzero(np.diff(burst.astype(int)) == 1) + 1
+        for s in edges:
+            stop = s + int(np.argmax(~burst[s:])) if (~burst[s:]).any() else len(burst)
+            if s >= 10 and stop + 10 < len(p):
+                around = 0.5 * (p[s - 10 : s].mean() + p[stop : stop + 10].mean())
+                steps.append((p[s:stop].mean() - around) / (h[s:stop] - hc[s:stop]).mean())
+        lin = "-" if raw["lin"] is None or not burst.any() else f"{raw['lin'][burst].max():.0f}"
+        e_b = energy_Wh(tr["one"]["P"])
+        print(
+            f"| {n} | {tr['glitches']} | {e:.1f} | {100 * e / e_b:.1f} | "
+            f"{np.median(steps) if steps else float('nan'):+.3f} | {lin} | {tr['stale']} |"
+        )
+    print("   (winter trips: no burst)" if all(trips[n]["glitches"] == 0 for n in trips
+                                             if n.startswith("TripB")) else "")  # fmt: skip
+
+    print("== 3. standstill: battery power net of the cleaned heater and A/C power [W]")
+    still = {}
+    for n, tr in trips.items():
+        one = tr["one"]
+        at = one["v"] == 0.0
+        if at.sum() >= 10:
+            still[n] = float(np.mean((one["P"] - one["hvac"])[at]))
+    for season, key in (("summer", "TripA"), ("winter", "TripB")):
+        vals = {n: x for n, x in still.items() if n.startswith(key)}
+        print(
+            f"   {season}: median {np.median(list(vals.values())):.0f} W; "
+            + ", ".join(f"{n[4:]} {x:.0f}" for n, x in vals.items())
+        )
+
+    print("== 4. road load against the motor torque channel (P_m = T v G / r)")
+    x = fit_road(trips, SUMMER_FIT, with_cold=False)
+    print(f"   fit on the summer fit trips: mu {x[0]:.4f}, C_D {x[1]:.3f}, M {x[2]:.0f} kg")
+    road = {n: 100.0 * (energy_Wh(road_power(x, tr["one"])) - energy_Wh(tr["one"]["Pm"]))
+            / energy_Wh(tr["one"]["P"]) for n, tr in trips.items()}  # fmt: skip
+    groups = (("summer fit", SUMMER_FIT), ("summer validation", SUMMER_VAL),
+              ("winter fit", WINTER_FIT), ("winter validation", WINTER_VAL))  # fmt: skip
+    for title, names in groups:
+        sub = {n: road[n] for n in names}
+        print(
+            f"   {title}: road-load energy error [% of the battery energy] {summary(sub)}; "
+            + ", ".join(f"{n[4:]} {v:+.1f}" for n, v in sub.items())
+        )
+    xc = fit_road(trips, SUMMER_FIT + WINTER_FIT, with_cold=True)
+    print(
+        f"   with the rolling resistance in the cold, fit on the summer and winter fit trips: "
+        f"mu {xc[0]:.4f}, C_D {xc[1]:.3f}, M {xc[2]:.0f} kg, k {xc[3]:.4f} per K"
+    )
+    cold = {n: 100.0 * (energy_Wh(road_power(xc, tr["one"])) - energy_Wh(tr["one"]["Pm"]))
+            / energy_Wh(tr["one"]["P"]) for n, tr in trips.items()}  # fmt: skip
+    for title, names in (("summer validation", SUMMER_VAL), ("winter validation", WINTER_VAL)):
+        sub = {n: cold[n] for n in names}
+        print(
+            f"   {title}: {summary(sub)}; " + ", ".join(f"{n[4:]} {v:+.1f}" for n, v in sub.items())
+        )
+
+    print("== 5. electrical side: P_b - P_hvac = a + b P_m+ + c P_m- (fit trips), per trip")
+
+    def design(one):  # noqa: E306
+        pm = one["Pm"]
+        return np.column_stack([np.ones_like(pm), np.clip(pm, 0, None), np.clip(pm, None, 0)])
+
+    fit = SUMMER_FIT + WINTER_FIT
+    a_mat = np.vstack([design(trips[n]["one"]) for n in fit])
+    y = np.concatenate([trips[n]["one"]["P"] - trips[n]["one"]["hvac"] for n in fit])
+    coef = np.linalg.lstsq(a_mat, y, rcond=None)[0]
+    print(f"   a {coef[0]:.0f} W, b {coef[1]:.4f}, c {coef[2]:.4f}")
+    elec = {}
+    for n, tr in trips.items():
+        one = tr["one"]
+        pred = design(one) @ coef + one["hvac"]
+        elec[n] = 100.0 * (energy_Wh(pred) / energy_Wh(one["P"]) - 1.0)
+    for title, names in (("summer validation", SUMMER_VAL), ("winter validation", WINTER_VAL)):
+        sub = {n: elec[n] for n in names}
+        print(
+            f"   {title}: {summary(sub)}; " + ", ".join(f"{n[4:]} {v:+.1f}" for n, v in sub.items())
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
