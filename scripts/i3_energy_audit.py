@@ -79,6 +79,7 @@ def load(folder: Path) -> dict[str, dict]:
             "ac": 1000.0 * _col(df, "AirCon Power"),
             "amb": _col(df, "Ambient Temperature"),
             "lin": lin,
+            "ax": _col(df, "Longitudinal Acceleration"),
         }
         bins = np.floor(t + 1e-6).astype(int)
         bins -= bins[0]
@@ -89,7 +90,7 @@ def load(folder: Path) -> dict[str, dict]:
         one["P"] = np.bincount(bins, weights=raw["U"] * raw["I"]) / count
         one["hvac"] = one["ac"] + (0.0 if stale else one["heater"])
         trips[path.name[:7]] = {"raw": raw, "t10": t, "glitches": n_glitch, "stale": stale,
-                                "one": one}  # fmt: skip
+                                "one": one, "can": _col(df, "Heating Power CAN")}  # fmt: skip
     return trips
 
 
@@ -167,6 +168,10 @@ def main(argv: list[str] | None = None) -> int:
         ratio[n] = ah / dsoc
         if dt.min() <= 0 or dt.max() > 0.15:
             print(f"   {n}: time steps {dt.min():.3f}-{dt.max():.3f} s")
+    overview = pd.read_csv(args.data / "overview.csv").set_index("Trip")["Distance [km]"]
+    gap = max(abs(float(np.sum(tr["one"]["v"][:-1])) / 1000.0 - overview[n])
+              for n, tr in trips.items())  # fmt: skip
+    print(f"   distance from speed against overview.csv: largest difference {gap:.3f} km")
     r = np.array(list(ratio.values()))
     odd = {n: f"{x:.3f}" for n, x in ratio.items() if abs(x / np.median(r) - 1) > 0.03}
     print(
@@ -204,6 +209,21 @@ def main(argv: list[str] | None = None) -> int:
     print("   (winter trips: no burst)" if all(trips[n]["glitches"] == 0 for n in trips
                                              if n.startswith("TripB")) else "")  # fmt: skip
 
+    steps = {n: float(np.max(np.diff(tr["raw"]["heater_raw"]))) for n, tr in trips.items()
+             if tr["glitches"] == 0}  # fmt: skip
+    print("   largest rise of the heater reading in one sample, trips without a burst [W]: "
+          + ", ".join(f"{n[4:]} {x:.0f}" for n, x in steps.items()))  # fmt: skip
+    for n, tr in trips.items():
+        raw = tr["raw"]
+        if raw["lin"] is None or not n.startswith("TripA"):
+            continue
+        can = 1000.0 * tr["can"]
+        cleaned, count = remove_heater_glitches(can, tr["t10"])
+        burst = can != cleaned
+        if count:
+            print(f"   {n}: {count} bursts in the CAN channel; the LIN channel reads at most "
+                  f"{raw['lin'][burst].max():.0f} W during them")  # fmt: skip
+
     print("== 3. standstill: battery power net of the cleaned heater and A/C power [W]")
     still = {}
     for n, tr in trips.items():
@@ -230,6 +250,30 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"   {title}: road-load energy error [% of the battery energy] {summary(sub)}; "
             + ", ".join(f"{n[4:]} {v:+.1f}" for n, v in sub.items())
+        )
+    # the longitudinal accelerometer reads dv/dt + g sin(alpha) + bias: the climb it gives,
+    # with each trip's bias fitted to the logged net elevation, then with one median bias
+    bias, climb = {}, {}
+    for n, tr in trips.items():
+        one = tr["one"]
+        sin = (one["ax"] - np.concatenate([[0.0], np.diff(one["v"])])) / G
+        dist = float(np.sum(one["v"][:-1]))
+        logged = float(one["elev"][-1] - one["elev"][0])
+        bias[n] = G * (float(np.sum((one["v"] * sin)[:-1])) - logged) / dist
+        climb[n] = (sin, dist, logged)
+    b_med = float(np.median([bias[n] for n in SUMMER_FIT + SUMMER_VAL if n != "TripA04"]))
+    print(
+        f"   accelerometer bias (fitted to the logged net elevation), summer median "
+        f"{b_med:+.4f} m/s^2; net climb with it against the logged one [m]:"
+    )
+    for n in ("TripA04", "TripA06", "TripA07", "TripA19"):
+        sin, dist, logged = climb[n]
+        one = trips[n]["one"]
+        acc = float(np.sum((one["v"] * (sin - b_med / G))[:-1]))
+        flat = np.ptp(one["elev"]) == 0
+        print(
+            f"     {n}: accelerometer {acc:+.0f}, logged {logged:+.0f}"
+            + (" (elevation channel constant)" if flat else "")
         )
     xc = fit_road(trips, SUMMER_FIT + WINTER_FIT, with_cold=True)
     print(
