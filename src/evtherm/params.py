@@ -474,10 +474,10 @@ def _check_losses(pt: PowertrainParams) -> None:
         return
     if c2 == 0 or c0 - slope * slope / (4.0 * c2) <= 0:
         p_bad = 1.0 if c2 == 0 else -slope / (2.0 * c2)
+        bound = -1.0 / pt.efficiency_drive
         raise ParameterError(
-            f"powertrain.loss_linear = {c1:.6g}: negative battery power at positive wheel "
-            f"power ({p_bad:.4g} W: 1/efficiency_drive + loss_linear = {slope:.4g}); expected "
-            "loss_linear > -1/efficiency_drive"
+            f"powertrain.loss_linear = {c1:.6g}: negative battery power at {p_bad:.4g} W of "
+            f"wheel power; expected a value > -1/efficiency_drive = {bound:.4g}"
         )
 
 
