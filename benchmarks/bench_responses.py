@@ -42,6 +42,7 @@ ALL_ON = {
     "powertrain.loss_quadratic_per_W": 1e-6,
     "powertrain.accessory_power_W": 350.0,
     "vehicle.air_density_from_ambient": 1.0,
+    "vehicle.rolling_resistance_per_K": 0.01,
 }
 
 

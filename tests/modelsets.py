@@ -22,6 +22,7 @@ PAPER_TERMS = {
     "vehicle.road_load_C_N_per_mps2": None,
     "vehicle.air_density_from_ambient": 0.0,
     "vehicle.interval_speed": 0.0,
+    "vehicle.rolling_resistance_per_K": 0.0,
     "powertrain.aux_current_A": 8.685,
     "powertrain.efficiency_drive": 0.8314,
     "powertrain.efficiency_regen": 1.048,
