@@ -510,7 +510,7 @@ def test_6_leftovers_of_a_killed_run_go_at_the_next_run(tmp_path, monkeypatch, c
     proc = _start(tmp_path, "run")
     _wait_claimed(proc, tmp_path / ".run.evtherm-lock")
     proc.kill()
-    proc.wait(timeout=60)
+    proc.communicate(timeout=60)  # waits, and closes its pipes
     assert hidden(tmp_path)  # the lock file (and perhaps a staging folder) of the dead run
     code, _, _ = cli(tmp_path, monkeypatch, capsys, "simulate", "--no-figures", "--duration",
                      "60", "--out", "other")  # fmt: skip
