@@ -355,6 +355,7 @@ def run_study(scenario: dict | str, params: Params | None = None, jit: bool = Tr
 #: order they are switched on, each with the values that switch it off (issue 11).
 CLIMATE_CAUSES: tuple[tuple[str, dict], ...] = (
     ("air_density", {"vehicle.air_density_from_ambient": 0.0}),
+    ("rolling_cold", {"vehicle.rolling_resistance_per_K": 0.0}),
     ("resistance", {"battery.activation_energy_J_mol": 0.0}),
     ("ocv", {"battery.ocv_temperature_shift": 0.0}),
     ("cutoff", {"battery.cutoff_voltage_V": 0.0}),
