@@ -293,6 +293,8 @@ V_LOSS_QUADRATIC = _V.slot("V_LOSS_QUADRATIC", "powertrain.loss_quadratic_per_W"
 V_ACCESSORY_W = _V.slot("V_ACCESSORY_W", "powertrain.accessory_power_W")
 V_AIR_FROM_AMBIENT = _V.slot("V_AIR_FROM_AMBIENT", "vehicle.air_density_from_ambient")
 V_ELEVATION_M = _V.slot("V_ELEVATION_M", "vehicle.elevation_m")
+V_ROLLING_PER_K = _V.slot("V_ROLLING_PER_K", "vehicle.rolling_resistance_per_K")
+V_ROLLING_REF_C = _V.slot("V_ROLLING_REF_C", "vehicle.rolling_reference_temperature_C")
 N_VEHICLE = _V.size
 
 #: Every slot of the packed vectors, in order: the one table the packers are generated from.
@@ -340,9 +342,13 @@ FAST_KEYS: dict[str, tuple[str, int | None]] = {
     K_LOOP, K_CORE_UA, K_INV_CORE_UA, K_SUPPLY_MAX, K_LOOP_C_OVER_TAU, K_INV_C_LOOP,
     K_LOOP_INITIAL, K_A11, K_A12, K_A21, K_A22, K_DET_A,
 ) = range(85)  # fmt: skip
+#: the rolling resistance against the ambient: relative rise per K below the reference [1/K]
+#: and the reference [C]
+K_ROLLING_PER_K = 85
+K_ROLLING_REF_C = 86
 #: the resistance against SOC: on/off, then ``RSOC_POINTS`` SOC points, factors and slopes of
 #: the segment starting at each point (0 for the last and the repeated ones)
-K_RSOC_ON = 85
+K_RSOC_ON = 87
 K_RSOC_X0 = K_RSOC_ON + 1
 K_RSOC_F0 = K_RSOC_X0 + RSOC_POINTS
 K_RSOC_S0 = K_RSOC_F0 + RSOC_POINTS
@@ -359,6 +365,20 @@ N_CONSTANTS = K_RSOC_S0 + RSOC_POINTS
     O_CABIN, O_HVAC_ELEC, O_HEAT_TO_PACK, O_HVAC_HEAT, O_LOOP,
 ) = range(21)  # fmt: skip
 N_OUTPUTS = 21
+#: ``write_rows`` of :func:`evtherm.engine.loop.run` for a batch's histories: only the rows
+#: that can vary in this run; those constant for it (:func:`evtherm.engine.loop.run_parts`:
+#: the parts of the step it does not use) are the caller's (True writes every row).
+ROWS_VARYING = 2
+#: The rows that are constant without a part of the step, and their value there (air density:
+#: the run's own constant, ``None`` here): without the BTMS thermostat (``general``), without
+#: the responses to temperature and load, without the cabin (which in a batch, with no heat
+#: channel, also leaves the heat into the pack at 0; the heater loop needs the cabin).
+CONSTANT_ROWS = {
+    "general": ((O_BTMS_HEAT, 0.0), (O_BTMS_ELEC, 0.0), (O_MODE, float(MODE_OFF))),
+    "responsive": ((O_R_FACTOR, 1.0), (O_AIR_DENSITY, None), (O_LIMIT, float(LIMIT_NONE))),
+    "cabin": ((O_CABIN, math.nan), (O_HVAC_ELEC, 0.0), (O_HVAC_HEAT, 0.0),
+              (O_HEAT_TO_PACK, 0.0), (O_LOOP, math.nan)),
+}  # fmt: skip
 
 #: Entries of the per-run summary vector accumulated inside the loop (O(1) memory per run).
 (
