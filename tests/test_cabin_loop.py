@@ -378,7 +378,8 @@ def test_lanes_with_the_loop_equal_the_per_run_kernel(integrator, outputs):
     if outputs == "full":
         for name in HISTORY_NAMES:
             np.testing.assert_array_equal(lanes.histories[name], runs.histories[name], name)
-        for name in ("cabin_C", "heater_loop_C", "hvac_power_W", "hvac_heat_W", "heat_to_pack_W"):
+        # (the loop's temperature is not a batch history; it drives cabin_C, compared here)
+        for name in ("cabin_C", "hvac_power_W", "hvac_heat_W", "heat_to_pack_W"):
             np.testing.assert_array_equal(lanes.histories[name], runs.histories[name], name)
 
 

@@ -82,11 +82,9 @@ HISTORY_NAMES = {
     "air_density_kg_m3": core.O_AIR_DENSITY,
     "limit": core.O_LIMIT,
 }
-#: The cabin's outputs (issue 12) in a batch's histories: ``cabin_C`` is NaN with the cabin off,
-#: ``heater_loop_C`` without the heater loop (``hvac.heater_loop``).
+#: The cabin's outputs (issue 12) in a batch's histories: ``cabin_C`` is NaN with the cabin off.
 CABIN_HISTORY_NAMES = {
     "cabin_C": core.O_CABIN,
-    "heater_loop_C": core.O_LOOP,
     "hvac_power_W": core.O_HVAC_ELEC,
     "hvac_heat_W": core.O_HVAC_HEAT,
     "heat_to_pack_W": core.O_HEAT_TO_PACK,
