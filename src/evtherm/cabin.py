@@ -127,16 +127,16 @@ def loop_controller(
     supply = np.minimum(cabin + np.maximum(want, 0.0) / k, hvac.loop_supply_max_C)
     core = k * (loop - cabin)
     ask = core + c_loop / hvac.loop_time_constant_s * (supply - loop)
-    inv_share = 1.0 / (1.0 - f) if f < 1.0 else 0.0
-    heater = np.where(want > 0.0, np.minimum(np.maximum(ask, 0.0) * inv_share,
+    per_loop_W = 1.0 / (1.0 - f) if f < 1.0 else 0.0  # heater heat per W into the loop
+    heater = np.where(want > 0.0, np.minimum(np.maximum(ask, 0.0) * per_loop_W,
                                              hvac.heater_max_W), 0.0)  # fmt: skip
     cooler = np.minimum(np.maximum(-want, 0.0), hvac.ac_max_W)
-    electrical = heater / heater_cop(hvac, ambient) + cooler / ac_cop(hvac, ambient)
+    electrical = cooler / ac_cop(hvac, ambient) + heater / heater_cop(hvac, ambient)
     return {
         "heater_W": heater,
         "cooler_W": cooler,
         "electrical_W": electrical,
-        "to_pack_W": f * heater,
+        "to_pack_W": heater * f,
         "supply_C": supply,
         "core_W": core,
         "rate_cabin_K_s": (ua * (ambient - cabin) + gains + core - cooler) / c_cab,

@@ -287,17 +287,16 @@ def run(
         pressure = pressure_Pa[j * pressure_stride]
         extra = extra_W[j * extra_stride]
         heat = heat_W[j * heat_stride]
-        if heater_loop:
-            hvac_elec, to_pack, heater, cooler, cab_tau, cab_eta = loop_terms(
-                c, 1, 0, cabin_C, loop_C, ambient
-            )
-            hvac_heat = heater - cooler
-            extra = extra + hvac_elec
-            heat = heat + to_pack
-        elif cabin:
-            hvac_elec, to_pack, heater, cooler, cab_tau, cab_eta = cabin_terms(
-                c, 1, 0, cabin_C, ambient
-            )
+        if cabin:
+            if heater_loop:
+                # the heater loop: cab_tau, cab_eta are the two nodes' rates at t_j
+                hvac_elec, to_pack, heater, cooler, cab_tau, cab_eta = loop_terms(
+                    c, 1, 0, cabin_C, loop_C, ambient
+                )
+            else:
+                hvac_elec, to_pack, heater, cooler, cab_tau, cab_eta = cabin_terms(
+                    c, 1, 0, cabin_C, ambient
+                )
             hvac_heat = heater - cooler
             extra = extra + hvac_elec
             heat = heat + to_pack

@@ -225,19 +225,16 @@ def _row_into(state, config, ocv_table_V, speed, accel, value, ambient_C, grade,
     u_curve = interp_offset(ocv_table_V, 0, ocv_table_V.shape[0], soc)
     extra = power_W
     heat = 0.0
-    if config[C_CONSTANTS + K_LOOP] != 0.0:
-        hvac_elec, to_pack, _heater, _cooler, cab_tau, cab_eta = loop_terms(
-            config, 1, C_CONSTANTS, state[X_CABIN], state[X_LOOP], ambient_C
-        )
-        extra = extra + hvac_elec
-        heat = to_pack
-        state[X_CAB_TAU] = cab_tau
-        state[X_CAB_ETA] = cab_eta
-        state[X_HVAC_ELEC] = hvac_elec
-    elif config[C_CONSTANTS + K_CABIN] != 0.0:
-        hvac_elec, to_pack, _heater, _cooler, cab_tau, cab_eta = cabin_terms(
-            config, 1, C_CONSTANTS, state[X_CABIN], ambient_C
-        )
+    if config[C_CONSTANTS + K_CABIN] != 0.0:
+        if config[C_CONSTANTS + K_LOOP] != 0.0:
+            # the heater loop: X_CAB_TAU, X_CAB_ETA hold the two nodes' rates
+            hvac_elec, to_pack, _heater, _cooler, cab_tau, cab_eta = loop_terms(
+                config, 1, C_CONSTANTS, state[X_CABIN], state[X_LOOP], ambient_C
+            )
+        else:
+            hvac_elec, to_pack, _heater, _cooler, cab_tau, cab_eta = cabin_terms(
+                config, 1, C_CONSTANTS, state[X_CABIN], ambient_C
+            )
         extra = extra + hvac_elec
         heat = to_pack
         state[X_CAB_TAU] = cab_tau

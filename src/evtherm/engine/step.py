@@ -810,7 +810,7 @@ def loop_terms(c, stride, lane, cabin_C, loop_C, ambient_C):
     )
     heater = tracking if want > 0.0 else 0.0
     elec = hvac_power(c, stride, lane, heater, cooler, ambient_C)
-    to_pack = c[K_TO_PACK * stride + lane] * heater
+    pack_share = c[K_TO_PACK * stride + lane] * heater
     into_loop = c[K_CAB_SHARE * stride + lane] * heater
     rate_cabin = (
         c[K_CAB_UA * stride + lane] * (ambient_C - cabin_C)
@@ -819,7 +819,7 @@ def loop_terms(c, stride, lane, cabin_C, loop_C, ambient_C):
         - cooler
     ) * c[K_INV_C_CAB * stride + lane]
     rate_loop = (into_loop - core) * c[K_INV_C_LOOP * stride + lane]
-    return elec, to_pack, heater, cooler, rate_cabin, rate_loop
+    return elec, pack_share, heater, cooler, rate_cabin, rate_loop
 
 
 def loop_phi(c, stride, lane, dt, exact):
