@@ -95,6 +95,8 @@ GROUP_TESTS = {
     # issue 12: the cabin and its climate control (engine step, the loops' coupling, the NumPy
     # twin in cabin.py); the reference model's cabin in test_cabin.py first
     "cabin": ["tests/test_cabin.py", "tests/test_reference_model.py"],
+    # the heater's coolant loop (hvac.heater_loop): closed forms, the twin, every path
+    "loop": ["tests/test_cabin_loop.py"],
     # the interval rows (vehicle.step_motion, the online stepper's own interval row)
     "motion": ["tests/test_interval_speed.py", "tests/test_reference_model.py",
                "tests/test_reference_laws.py", "tests/test_online.py"],
@@ -581,6 +583,24 @@ MUTANTS = [
       "    electrical = heater / heater_cop(hvac, ambient) + cooler / ac_cop(hvac, ambient)\n",
       "    electrical = heater / heater_cop(hvac, ambient) + cooler\n",
       "twin: the A/C at COP 1"),
+    # --- the heater's coolant loop (issue 12, hvac.heater_loop) -----------------------------
+    m("L01", "loop", STEP, "                    c[K_SUPPLY_MAX * stride + lane])  # fmt: skip\n",
+      "                    1.0e9)  # fmt: skip\n", "loop: supply temperature not capped"),
+    m("L02", "loop", STEP, "    heater = tracking if want > 0.0 else 0.0\n",
+      "    heater = tracking\n", "loop: the heater tracks the supply with no heating demand"),
+    m("L03", "loop", STEP, "    pack_share = c[K_TO_PACK * stride + lane] * heater\n",
+      "    pack_share = 0.0 * heater\n", "loop: the heater's pack share lost"),
+    m("L04", "loop", STEP, "    alpha = p2 - beta * l2\n", "    alpha = p2\n",
+      "loop: Newton's form without its -beta l2 term (not the exact step)"),
+    m("L05", "loop", STEP, "    beta = divided if distinct else 0.5\n", "    beta = 0.0\n",
+      "loop: phi(A dt) as a scalar (the coupling of the nodes left out of the step)"),
+    m("L06", "loop", LANES, "                new_cabin = loop_cabin if loop_on else new_cabin\n",
+      "                new_cabin = new_cabin\n", "lanes: the loop's lanes step their cabin alone"),
+    m("L07", "loop", "src/evtherm/validate.py",
+      '                values["hvac.loop_initial_C"] = core0\n', "                pass\n",
+      "validate: the loop soaked, not at the logged heater core"),
+    m("L08", "loop", LOOP, "        loop_C = ambient_C[0]\n", "        loop_C = cabin_C\n",
+      "the loop starts at the cabin, not soaked at the first ambient"),
     # --- the interval rows (vehicle.step_motion; the online stepper's interval row) ----------
     m("S01", "motion", VEHICLE, "    speed[:-1] = 0.5 * (v[:-1] + v[1:])\n",
       "    speed[:-1] = v[:-1]\n", "interval row at the left sample's speed, not the mean"),
