@@ -15,7 +15,9 @@ Runs, through the command line only, and prints the tables of docs/validation.md
 3. ``evtherm fit ../shared/data/bev-dyno/UDDS_HWY_US06_NYCC_CSS/*.xlsx --cv 17``: leave one
    dyno test out (energy of the held-out test from speed);
 4. the README's fit example, then ``evtherm check`` on the set it writes;
-5. a diagnostic, not a prediction: the set fitted on all 24 summer trips simulated over each
+5. for comparison, the curated free set of ``scripts/fit_dyno_losses.py`` left one dyno test
+   out in turn (its own NumPy model, not the package);
+6. a diagnostic, not a prediction: the set fitted on all 24 summer trips simulated over each
    trip from its first reading and from the initial temperature its own fit estimated (which
    uses the whole trip), to show how much of the error is the 1 C initial reading.
 
@@ -165,6 +167,28 @@ def initial_state_diagnostic(params_path: Path, report: Path, trips: list[str]) 
     )
 
 
+def curated_dyno_loo() -> str:
+    """For comparison, not a package result: leave one dyno test out with the curated free
+    set of ``scripts/fit_dyno_losses.py`` (its own NumPy model of the loss polynomial and road
+    load, fitted on the other 16 tests, energy of the held-out one)."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import fit_dyno_losses as curated
+
+    tests = curated.load_tests(DYNO)
+    lines = ["| test | held-out energy error, curated free set [%] |", "|---|---|"]
+    errors = []
+    for name in tests:
+        p, _ = curated.fit(tests, [m for m in tests if m != name])
+        err = curated.metrics(p, {name: tests[name]})[0]["energy_error_pct"]
+        errors.append(err)
+        lines.append(f"| {name} | {err:+.2f} |")
+    within = sum(abs(e) <= DYNO_ENERGY_PCT for e in errors)
+    worst = max(errors, key=abs)
+    lines.append(f"\ncurated free set, leave one out: {within} of {len(errors)} within "
+                 f"{DYNO_ENERGY_PCT:g} %, worst {worst:+.2f} %")  # fmt: skip
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     argparse.ArgumentParser(
         prog="scripts/validate_issue13.py", description=__doc__.split("\n\n", 1)[0]
@@ -204,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     print(dyno_table(dyno_set.parent / "metrics.json"))
     print("\nWhat the defaults decided on the fit of all 17:")
     print("\n".join(report_lines(dyno_set.parent / "dyno-report.json")))
+    print("\n## dyno, the curated free set left one out (for comparison)\n")
+    print(curated_dyno_loo())
     print(f"\nREADME fit example: evtherm check exit {rc_check} "
           f"({'passes' if rc_check == 0 else 'FAILS'})")  # fmt: skip
     print(f"wall times (with --cv, one run each): i3 {i3_wall:.0f} s, dyno {dyno_wall:.0f} s")
