@@ -294,12 +294,15 @@ def _assert_every_column_equal(result, plist, dlist, **options):
             )  # fmt: skip
 
 
-@pytest.mark.parametrize("layout", ["runs", "loop", "lanes"])
+@pytest.mark.parametrize("layout", ["runs", "loop"])
 def test_every_history_column_equals_simulate_in_a_mixed_batch(layout):
     """The per-run kernel leaves the rows a run keeps constant (the parts of the step it does
     not use: BTMS, responses, cabin) to the batch, which fills them; in a batch mixing runs
     with and without each part, runs that stop early (SOC floor) included, every column of
-    every run equals simulate()'s."""
+    every run equals simulate()'s. (The lock-step lanes write every row; their histories in the
+    new output layout are held to the per-run kernel's by tests/test_cabin_loop.py and, in the
+    deep profile, tests/test_batch_lanes.py: compiling their history versions here would cost
+    about 50 s of the suite.)"""
     from evtherm import load_params
 
     leaf = base_params()

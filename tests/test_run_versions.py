@@ -12,7 +12,7 @@ import pytest
 from evtherm import load_params
 from evtherm.engine import compile as engine_compile
 from evtherm.engine import layout as L
-from evtherm.engine.loop import params_version, run_version
+from evtherm.engine.loop import params_version, run_parts, run_version
 from evtherm.vehicle import acceleration_backward
 
 pytest.importorskip("numba")
@@ -46,8 +46,10 @@ def _paper_like():
     })  # fmt: skip
 
 
+FULL = (True, True, True)
 CASES = {
-    # (parameter set, the version it needs: general, responsive, cabin)
+    # (parameter set, the parts it uses: general, responsive, cabin); a run that uses none
+    # takes the lean version, any other the full one (engine.loop.run_version)
     "paper-like": (_paper_like, (False, False, False)),
     "paper-like + BTMS": (
         lambda: _paper_like().with_values(
@@ -68,14 +70,22 @@ CASES = {
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_each_version_gives_the_full_versions_results_to_the_bit(case):
-    make, expected = CASES[case]
+def test_the_parts_a_run_uses_choose_its_version(case):
+    make, parts = CASES[case]
     params = make()
-    version = params_version(params)
-    assert version == expected
+    got = run_parts(L.pack_scalars(params), L.pack_vehicle(params))
+    assert tuple(bool(got[k]) for k in ("general", "responsive", "cabin")) == parts
+    assert params_version(params) == ((False, False, False) if not any(parts) else FULL)
+
+
+@pytest.mark.parametrize("integrator", [L.INTEGRATOR_EXACT, L.INTEGRATOR_EULER])
+def test_the_lean_version_gives_the_full_versions_results_to_the_bit(integrator):
+    params = _paper_like()
     full_args, lean_args = _args(params), _args(params)
+    for a in (full_args, lean_args):
+        a[26] = integrator
     full = engine_compile.kernel("run", True)(*full_args)
-    lean = engine_compile.kernel("run", True, version=version)(*lean_args)
+    lean = engine_compile.kernel("run", True, version=(False, False, False))(*lean_args)
     assert full == lean
     rows = full[0]
     assert rows == full_args[0].size  # the drive ran to its end
@@ -96,5 +106,8 @@ def test_a_batchs_version_is_what_any_of_its_runs_needs():
             CASES["paper-like + BTMS"][0]()]  # fmt: skip
     scalars = np.array([L.pack_scalars(p) for p in sets])
     vehicle = np.array([L.pack_vehicle(p) for p in sets])
-    assert run_version(scalars.T, vehicle.T) == (True, False, True)
+    assert run_version(scalars.T, vehicle.T) == FULL
     assert run_version(scalars[:1].T, vehicle[:1].T) == (False, False, False)
+    parts = run_parts(scalars.T, vehicle.T)
+    assert parts["general"].tolist() == [False, False, True]
+    assert parts["cabin"].tolist() == [False, True, False]

@@ -152,10 +152,18 @@ def run_parts(scalars, vehicle):
 
 
 def run_version(scalars, vehicle) -> tuple[bool, bool, bool]:
-    """``(general, responsive, cabin)``: the parts of the step a run with these parameter
-    vectors needs (:func:`run_parts`; for the columns of many sets, what any of them needs)."""
+    """The compiled version ``(general, responsive, cabin)`` for runs with these parameter
+    vectors (for the columns of many sets: one version for all of them).
+
+    Two versions are used: the paper's step alone, ``(False, False, False)``, when no run needs
+    any part (:func:`run_parts`), and the full one, every part decided at run time, otherwise.
+    Measured (docs/performance.md, "Session 4"): leaving out all three parts runs the paper's
+    model 1.7x faster; leaving out only the cabin for the default preset, 4 %, which does not
+    pay for one more compile of each kernel."""
     parts = run_parts(scalars, vehicle)
-    return tuple(bool(np.any(parts[k])) for k in ("general", "responsive", "cabin"))
+    if any(bool(np.any(parts[k])) for k in ("general", "responsive", "cabin")):
+        return (True, True, True)
+    return (False, False, False)
 
 
 def params_version(params) -> tuple[bool, bool, bool]:
