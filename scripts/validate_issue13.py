@@ -167,6 +167,31 @@ def initial_state_diagnostic(params_path: Path, report: Path, trips: list[str]) 
     )
 
 
+def first_minutes_check(params_path: Path, trip: str = "TripA04", seconds: float = 92.6) -> str:
+    """How far the pack can warm at the start of ``trip`` by its own ohmic heat (the measured
+    current, the fitted heat resistance at its reference 25 C (the first reading here), the heat capacity, no
+    loss to ambient: an upper bound) against how far its temperature reading moves."""
+    sys.path.insert(0, str(ROOT / "src"))
+    from evtherm.identify import load_measured
+    from evtherm.identify.data import drive_arrays
+    from evtherm.params import read_params
+
+    params = read_params(params_path)
+    d = drive_arrays(load_measured([str(I3 / f"{trip}.csv.gz")])[0])
+    window = d.time_s - d.time_s[0] <= seconds
+    t, i = d.time_s[window], d.current_A[window]
+    heat_J = float(np.sum((params.thermal.resistance_ohm * i * i)[:-1] * np.diff(t)))
+    bound = heat_J / params.thermal.heat_capacity_J_K
+    reading = d.temperature_C[window]
+    return (
+        f"{trip}, first {seconds:.0f} s: the reading rises {reading.max() - reading[0]:.1f} C "
+        f"({reading[0]:.0f} -> {reading.max():.0f} C); the pack's own ohmic heat "
+        f"({heat_J / 1e3:.0f} kJ at R = {params.thermal.resistance_ohm:.3f} ohm, "
+        f"C = {params.thermal.heat_capacity_J_K / 1e3:.0f} kJ/K, no loss) can raise it "
+        f"{bound:.2f} C at most"
+    )
+
+
 def curated_dyno_loo() -> str:
     """For comparison, not a package result: leave one dyno test out with the curated free
     set of ``scripts/fit_dyno_losses.py`` (its own NumPy model of the loss polynomial and road
@@ -222,6 +247,7 @@ def main(argv: list[str] | None = None) -> int:
     print("\n".join(report_lines(i3.parent / "i3-report.json")))
     print()
     print(initial_state_diagnostic(i3, i3.parent / "i3-report.json", summer))
+    print(first_minutes_check(i3))
     for mode in ("current", "speed"):
         print(winter_table(BUILD / f"issue13-winter-{mode}" / "metrics.json", f"from {mode}"))
     print("\n## dyno, leave one test out (17 folds)\n")
