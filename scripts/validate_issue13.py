@@ -169,8 +169,8 @@ def initial_state_diagnostic(params_path: Path, report: Path, trips: list[str]) 
 
 def first_minutes_check(params_path: Path, trip: str = "TripA04", seconds: float = 92.6) -> str:
     """How far the pack can warm at the start of ``trip`` by its own ohmic heat (the measured
-    current, the fitted heat resistance at its reference 25 C (the first reading here), the heat capacity, no
-    loss to ambient: an upper bound) against how far its temperature reading moves."""
+    current, the fitted heat resistance at its reference 25 C, here the first reading, the
+    heat capacity, no loss to ambient: an upper bound) against how far its reading moves."""
     sys.path.insert(0, str(ROOT / "src"))
     from evtherm.identify import load_measured
     from evtherm.identify.data import drive_arrays
