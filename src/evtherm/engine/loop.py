@@ -127,10 +127,10 @@ prange = range
 #: The version of :func:`run` (and of the batch kernels that call it): True decides at run
 #: time whether the BTMS thermostat and road-load form (``GENERAL``), the responses to
 #: temperature and load (``RESPONSIVE``) and the cabin (``CABIN``) are in the step; False
-#: leaves them out at compile time. :mod:`.compile` compiles the version a run needs
-#: (:func:`run_version`) with these names set, once per version; the plain-Python module keeps
-#: them True. Leaving out only work whose result is known, every version gives the same
-#: results to the bit; a version without a part the run needs raises instead of running.
+#: leaves them out at compile time. :mod:`.compile` compiles a version with these names set,
+#: once per version (:func:`run_version` picks the lean or the full one); the plain-Python
+#: module keeps them True. Leaving out only work whose result is known, every version gives
+#: the same results to the bit; a version without a part the run needs raises instead.
 VERSION_GENERAL = True
 VERSION_RESPONSIVE = True
 VERSION_CABIN = True
