@@ -378,9 +378,18 @@ def test_lanes_with_the_loop_equal_the_per_run_kernel(integrator, outputs):
     if outputs == "full":
         for name in HISTORY_NAMES:
             np.testing.assert_array_equal(lanes.histories[name], runs.histories[name], name)
-        # (the loop's temperature is not a batch history; it drives cabin_C, compared here)
-        for name in ("cabin_C", "hvac_power_W", "hvac_heat_W", "heat_to_pack_W"):
+        for name in ("cabin_C", "hvac_power_W", "hvac_heat_W", "heat_to_pack_W",
+                     "heater_loop_C"):  # fmt: skip
             np.testing.assert_array_equal(lanes.histories[name], runs.histories[name], name)
+        # the loop's history is simulate()'s heater_loop_C (NaN for the runs without a loop)
+        for r in (0, 2, 4):  # sets 0, 1, 2: the loop, the cabin alone, no cabin
+            p = int(runs.run_param[r])
+            want = simulate(cyc, sets[p], t0_C=0.0, soc0_pct=90.0, integrator=integrator)
+            got = runs.histories["heater_loop_C"][r, : len(want.timeseries)]
+            if "heater_loop_C" in want.timeseries:
+                np.testing.assert_allclose(got, want.timeseries["heater_loop_C"], rtol=1e-12)
+            else:
+                assert np.isnan(got).all()
 
 
 @pytest.mark.parametrize("ambient", [-15.0, 5.0, 35.0])
