@@ -97,6 +97,8 @@ GROUP_TESTS = {
     "cabin": ["tests/test_cabin.py", "tests/test_reference_model.py"],
     # the heater's coolant loop (hvac.heater_loop): closed forms, the twin, every path
     "loop": ["tests/test_cabin_loop.py"],
+    # the loop's compiled versions and the batch histories' constant rows
+    "versions": ["tests/test_run_versions.py", "tests/test_batch.py"],
     # the interval rows (vehicle.step_motion, the online stepper's own interval row)
     "motion": ["tests/test_interval_speed.py", "tests/test_reference_model.py",
                "tests/test_reference_laws.py", "tests/test_online.py"],
@@ -623,6 +625,27 @@ MUTANTS = [
       "        _advance_state(state, config, dt, exact, 0.5 * (previous + speed))\n",
       "        _advance_state(state, config, dt, exact, speed)\n",
       "online interval distance at the new sample's speed"),
+    # --- the loop's versions and the batch's constant rows (session 4) ----------------------
+    m("K01", "versions", LOOP,
+      "        & (np.asarray(vehicle[V_ROAD_LOAD]) <= 0.0)\n",
+      "",
+      "the road-load form forgotten in the parts a run uses (a road-load car takes the lean "
+      "version)"),
+    m("K02", "versions", LAYOUT,
+      '"responsive": ((O_R_FACTOR, 1.0),', '"responsive": ((O_R_FACTOR, 0.0),',
+      "a batch's constant resistance factor history wrong without the responses"),
+    m("K03", "versions", LAYOUT,
+      '"general": ((O_BTMS_HEAT, 0.0), (O_BTMS_ELEC, 0.0), (O_MODE, float(MODE_OFF))),',
+      '"general": ((O_BTMS_HEAT, 0.0), (O_BTMS_ELEC, 0.0)),',
+      "the BTMS mode history left unwritten without the BTMS"),
+    m("K04", "versions", "src/evtherm/batch.py",
+      "            if lacking.all() and complete:\n",
+      "            if lacking.all():\n",
+      "constant histories broadcast although a run stopped early (no NaN after its end)"),
+    m("K05", "versions", LOOP,
+      "            if every or responsive:\n",
+      "            if every:\n",
+      "the per-run kernel leaves the responses' rows unwritten in a run that has them"),
 ]  # fmt: skip
 
 

@@ -349,3 +349,34 @@ def test_histories_after_an_early_end_are_nan_in_every_column():
         assert np.isnan(hist[stopped, rows[stopped] :]).all(), name
         if name not in ("cabin_C", "heater_loop_C"):  # NaN without a cabin, a loop
             assert np.isfinite(hist[stopped, : rows[stopped]]).all(), name
+
+
+def test_the_batch_fills_the_rows_a_run_keeps_constant():
+    """The per-run kernel leaves a run's constant rows unwritten; the batch gives them their
+    values whatever the memory held (here NaN): no BTMS, so BTMS heat and power 0 and mode
+    off; no response, so a resistance factor of 1, the set's own air density and no limit; no
+    cabin, so no HVAC power or heat and no cabin or loop temperature. A run that has a part
+    keeps what the kernel wrote (NaN here)."""
+    from evtherm import load_params
+    from evtherm.batch import CABIN_HISTORY_NAMES as CABIN_NAMES
+    from evtherm.batch import HISTORY_NAMES, _histories
+    from evtherm.engine import layout as core
+
+    paper = base_params().replace(**{"vehicle.air_density_kg_m3": 1.1})
+    default = load_params("nissan-leaf-2013")  # road-load form and responses, no cabin
+    packed = pack_params([paper, default])
+    steps = 7
+    out = np.full((core.N_OUTPUTS, 3, steps), np.nan)
+    hist = _histories(out, np.array([steps] * 3), steps, packed, np.array([0, 1, 0]))
+    names = {**HISTORY_NAMES, **CABIN_NAMES}
+    expected_paper = {"heat_btms_W": 0.0, "btms_power_W": 0.0, "btms_mode": 0.0,
+                      "resistance_factor": 1.0, "air_density_kg_m3": 1.1, "limit": 0.0,
+                      "hvac_power_W": 0.0, "hvac_heat_W": 0.0, "heat_to_pack_W": 0.0}  # fmt: skip
+    for name in names:
+        for r in (0, 2):
+            if name in expected_paper:
+                assert (hist[name][r] == expected_paper[name]).all(), (name, r)
+            else:  # a varying row, or a temperature that does not exist without the cabin
+                assert np.isnan(hist[name][r]).all(), (name, r)
+        written = name not in ("hvac_power_W", "hvac_heat_W", "heat_to_pack_W")
+        assert np.isnan(hist[name][1]).all() == written, name
