@@ -478,13 +478,16 @@ def main(argv: list[str] | None = None) -> int:
     print(f"   summer final SOC worst {soc_worst:.2f} pts (<= 1.5): {soc_worst <= 1.5}")
     print(f"   winter energy median {w_med:.2f} % (<= {WINTER_MEDIAN_PCT:g}): {w_med <= 5.0}")
     if args.write_preset:
-        write_preset(p, se, r, curve, fit_names, soc_table)
+        ambients = np.concatenate([trips[n]["T_amb"] for n in fit_names if n in trips])
+        ambient_range = (float(np.nanmin(ambients)), float(np.nanmax(ambients)))
+        write_preset(p, se, r, curve, fit_names, soc_table, ambient_range)
         print(f"== preset written: {PRESET}")
     return 0
 
 
-def write_preset(p, se, r, curve, fit_names, soc_table=None) -> None:
-    """Write the bmw-i3-60ah preset: these fits, plus the thermal values of the old preset."""
+def write_preset(p, se, r, curve, fit_names, soc_table=None, ambient_range=None) -> None:
+    """Write the bmw-i3-60ah preset: these fits, plus the thermal values of the old preset
+    (``ambient_range``: the fit trips' ambient [C], named in the cold rolling term's source)."""
     import tomli_w
 
     old = tomllib.loads(PRESET.read_text(encoding="utf-8"))
@@ -517,7 +520,13 @@ def write_preset(p, se, r, curve, fit_names, soc_table=None) -> None:
                 "source": fitted(
                     6,
                     "loss fit, rise of the rolling resistance per K below 25 C (tyres and "
-                    "drivetrain; ISO 28580 gives 0.008/K for the tyres alone)",
+                    "drivetrain; ISO 28580 gives 0.008/K for the tyres alone)"
+                    + (
+                        f"; the fit trips' ambient spans {ambient_range[0]:.1f} to "
+                        f"{ambient_range[1]:.1f} C: colder is an extrapolation of the line"
+                        if ambient_range is not None
+                        else ""
+                    ),
                 ),
             },
             "rolling_reference_temperature_C": {
