@@ -54,6 +54,18 @@ def ac_cop(hvac: HvacParams, ambient_C: ArrayLike) -> np.ndarray:
     return cop(ambient_C, hvac.ac_cop_at_25C, hvac.ac_cop_per_K, 25.0)
 
 
+def _demand_and_cooler(hvac: HvacParams, cabin: np.ndarray, ambient: np.ndarray):
+    """The cabin's heat demand ``Q = UA (T_cab - T_amb) - gains + C_cab/tau (T_set - T_cab)``
+    [W] (heating when positive) and the A/C's heat ``min(max(-Q, 0), Q_c,max)``: the one
+    controller of :func:`controller` and :func:`loop_controller`."""
+    want = (
+        hvac.cabin_conductance_W_K * (cabin - ambient)
+        - (hvac.solar_gain_W + hvac.internal_gain_W)
+        + hvac.cabin_heat_capacity_J_K / hvac.control_time_constant_s * (hvac.setpoint_C - cabin)
+    )
+    return want, np.minimum(np.maximum(-want, 0.0), hvac.ac_max_W)
+
+
 def controller(hvac: HvacParams, cabin_C: ArrayLike, ambient_C: ArrayLike) -> dict:
     """The climate control at a cabin and ambient temperature (arrays broadcast).
 
@@ -70,14 +82,9 @@ def controller(hvac: HvacParams, cabin_C: ArrayLike, ambient_C: ArrayLike) -> di
     ua, c_cab = hvac.cabin_conductance_W_K, hvac.cabin_heat_capacity_J_K
     gains = hvac.solar_gain_W + hvac.internal_gain_W
     f = hvac.heater_to_pack_fraction
-    want = (
-        ua * (cabin - ambient)
-        - gains
-        + c_cab / hvac.control_time_constant_s * (hvac.setpoint_C - cabin)
-    )
+    want, cooler = _demand_and_cooler(hvac, cabin, ambient)
     inv_share = 1.0 / (1.0 - f) if f < 1.0 else 0.0
     heater = np.minimum(np.maximum(want, 0.0) * inv_share, hvac.heater_max_W)
-    cooler = np.minimum(np.maximum(-want, 0.0), hvac.ac_max_W)
     electrical = heater / heater_cop(hvac, ambient) + cooler / ac_cop(hvac, ambient)
     to_cabin = (1.0 - f) * heater - cooler
     return {
@@ -119,18 +126,13 @@ def loop_controller(
     k, c_loop = hvac.heater_core_conductance_W_K, hvac.loop_heat_capacity_J_K
     gains = hvac.solar_gain_W + hvac.internal_gain_W
     f = hvac.heater_to_pack_fraction
-    want = (
-        ua * (cabin - ambient)
-        - gains
-        + c_cab / hvac.control_time_constant_s * (hvac.setpoint_C - cabin)
-    )
+    want, cooler = _demand_and_cooler(hvac, cabin, ambient)
     supply = np.minimum(cabin + np.maximum(want, 0.0) / k, hvac.loop_supply_max_C)
     core = k * (loop - cabin)
     ask = core + c_loop / hvac.loop_time_constant_s * (supply - loop)
     per_loop_W = 1.0 / (1.0 - f) if f < 1.0 else 0.0  # heater heat per W into the loop
     heater = np.where(want > 0.0, np.minimum(np.maximum(ask, 0.0) * per_loop_W,
                                              hvac.heater_max_W), 0.0)  # fmt: skip
-    cooler = np.minimum(np.maximum(-want, 0.0), hvac.ac_max_W)
     electrical = cooler / ac_cop(hvac, ambient) + heater / heater_cop(hvac, ambient)
     return {
         "heater_W": heater,
