@@ -46,21 +46,25 @@ def cabin_set(**extra):
     )
 
 
-def engine_drive(ambient_C: float, cabin0_C: float, name: str, duration_s: float = 3600.0):
+def engine_drive(ambient_C: float, cabin0_C: float, name: str, duration_s: float = 3600.0,
+                 **extra):  # fmt: skip
     """A parked hour simulated by the package with its climate control: the cabin sensor,
-    the heater's and the A/C's electrical power as a logger would record them."""
+    the heater's and the A/C's electrical power as a logger would record them (``extra``:
+    more parameter values; with the heater loop on, its temperature as the heater-core
+    channel)."""
     t = np.arange(0.0, duration_s + 0.5, 1.0)
     cyc = Cycle(t, np.zeros_like(t), name=name, ambient_C=np.full(t.size, ambient_C))
-    p = cabin_set(**{"hvac.cabin_initial_C": cabin0_C})
+    p = cabin_set(**{"hvac.cabin_initial_C": cabin0_C}, **extra)
     ts = simulate(cyc, p, t0_C=20.0, soc0_pct=90.0).timeseries
     heat = np.asarray(ts["hvac_heat_W"])
     elec = np.asarray(ts["hvac_power_W"])
     heating = heat > 0
+    core = np.asarray(ts["heater_loop_C"]) if "heater_loop_C" in ts else None
     return DriveArrays(
         name=name, time_s=t, speed_mps=np.zeros_like(t), accel_mps2=np.zeros_like(t),
         grade=np.zeros_like(t), ambient_C=np.full(t.size, ambient_C),
         heater_power_W=np.where(heating, elec, 0.0), ac_power_W=np.where(heating, 0.0, elec),
-        cabin_C=np.asarray(ts["cabin_C"]), source=name,
+        cabin_C=np.asarray(ts["cabin_C"]), heater_core_C=core, source=name,
     )  # fmt: skip
 
 
@@ -167,20 +171,10 @@ LOOP_ON = {"hvac.heater_loop": 1.0, "hvac.loop_supply_max_C": 70.0,
 def loop_drive(ambient_C, cabin0_C, loop0_C, name, duration_s=3600.0):
     """A parked hour with the heater loop, as a logger records it: cabin sensor, heater-core
     coolant temperature, heater and A/C power."""
-    t = np.arange(0.0, duration_s + 0.5, 1.0)
-    cyc = Cycle(t, np.zeros_like(t), name=name, ambient_C=np.full(t.size, ambient_C))
-    p = cabin_set(**LOOP_ON, **{"hvac.cabin_initial_C": cabin0_C, "hvac.loop_initial_C": loop0_C})
-    ts = simulate(cyc, p, t0_C=20.0, soc0_pct=90.0).timeseries
-    heat = np.asarray(ts["hvac_heat_W"])
-    elec = np.asarray(ts["hvac_power_W"])
-    heating = heat > 0
-    return DriveArrays(
-        name=name, time_s=t, speed_mps=np.zeros_like(t), accel_mps2=np.zeros_like(t),
-        grade=np.zeros_like(t), ambient_C=np.full(t.size, ambient_C),
-        heater_power_W=np.where(heating, elec, 0.0), ac_power_W=np.where(heating, 0.0, elec),
-        cabin_C=np.asarray(ts["cabin_C"]), heater_core_C=np.asarray(ts["heater_loop_C"]),
-        source=name,
-    )  # fmt: skip
+    drive = engine_drive(ambient_C, cabin0_C, name, duration_s, **LOOP_ON,
+                         **{"hvac.loop_initial_C": loop0_C})  # fmt: skip
+    assert drive.heater_core_C is not None
+    return drive
 
 
 def test_loop_path_is_the_two_node_exact_step_written_out():
