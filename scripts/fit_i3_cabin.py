@@ -562,6 +562,16 @@ def evaluate(fit, trips, *, winter):
     return rows
 
 
+def bootstrap_intervals(fit: dict, boots: list[dict]) -> dict:
+    """``{key: [2.5 %, 97.5 %]}`` percentiles of each fitted value over the bootstrap
+    replicates (NaN with none)."""
+    return {
+        k: [float(np.percentile([b[k] for b in boots], q)) if boots else math.nan
+            for q in (2.5, 97.5)]
+        for k in fit
+    }  # fmt: skip
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data" / "bmw-i3-tum")
@@ -595,11 +605,7 @@ def main(argv=None) -> None:
         w = [winter[i] for i in rng.integers(0, len(winter), len(winter))]
         s = [summer[i] for i in rng.integers(0, len(summer), len(summer))]
         boots.append(fit_all(w, s, a07, fraction_sse, chiller_sse))
-    intervals = {
-        k: [float(np.percentile([b[k] for b in boots], q)) if boots else math.nan
-            for q in (2.5, 97.5)]
-        for k in fit
-    }  # fmt: skip
+    intervals = bootstrap_intervals(fit, boots)
     print(f"{'parameter':28s} {'value':>12s}   95 % interval (bootstrap over trips, n={args.boot})")
     for k, v in fit.items():
         lo, hi = intervals[k]
@@ -634,11 +640,7 @@ def main(argv=None) -> None:
     for _ in range(args.loop_boot):
         w = [winter[i] for i in rng.integers(0, len(winter), len(winter))]
         loop_boots.append(fit_loop_all(w, fit, args.loop_cabin_free))
-    loop_intervals = {
-        k: [float(np.percentile([b[k] for b in loop_boots], q)) if loop_boots else math.nan
-            for q in (2.5, 97.5)]
-        for k in loop_fit
-    }  # fmt: skip
+    loop_intervals = bootstrap_intervals(loop_fit, loop_boots)
     print(f"\nheater loop ({'cabin refitted' if args.loop_cabin_free else 'cabin of step 2'}):")
     for k, v in loop_fit.items():
         lo, hi = loop_intervals[k]
