@@ -145,7 +145,7 @@ def evtherm_timings(cycle, params, repeats: int) -> dict:
         *pressure_channel(cycle), zero, False, one, 0, layout.ocv_table(params),
         layout.pack_scalars(params), layout.pack_vehicle(params),
         22.0, 97.0, layout.INTEGRATOR_EXACT, layout.ON_INFEASIBLE_STOP, True,
-        np.empty((layout.N_OUTPUTS, n)), True, np.empty(layout.N_SUMMARY),
+        np.empty((layout.N_OUTPUTS, n)), layout.ROWS_VARYING, np.empty(layout.N_SUMMARY),
         np.empty(layout.N_CONSTANTS),
     )  # fmt: skip
     # the compiled version simulate() takes for these parameters (engine.loop.params_version)

@@ -28,7 +28,7 @@ def _args(params, n: int = 600, ambient: float = 5.0):
         np.array([params.powertrain.aux_current_A]), 0, np.full(n, ambient), 1,
         np.full(1, np.nan), 0, zero, False, one, 0, L.ocv_table(params), L.pack_scalars(params),
         L.pack_vehicle(params), 20.0, 90.0, L.INTEGRATOR_EXACT, L.ON_INFEASIBLE_STOP, True,
-        np.empty((L.N_OUTPUTS, n)), True, np.empty(L.N_SUMMARY), np.empty(L.N_CONSTANTS),
+        np.empty((L.N_OUTPUTS, n)), L.ROWS_EVERY, np.empty(L.N_SUMMARY), np.empty(L.N_CONSTANTS),
     ]  # fmt: skip
 
 

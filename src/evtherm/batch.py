@@ -1053,7 +1053,7 @@ def run_arrays(
         on_infeasible_code,
         bool(stop_at_floor),
         out,
-        True,
+        core.ROWS_EVERY,
         summary,
         np.empty(core.N_CONSTANTS),
     )

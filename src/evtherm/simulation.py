@@ -19,7 +19,7 @@ from .cycles import Cycle, load_cycle
 from .engine import compile as engine_compile
 from .engine import layout as L
 from .engine.layout import ocv_table, option_codes, pack_scalars, pack_vehicle
-from .engine.loop import params_version
+from .engine.loop import params_version, run_parts
 from .errors import InfeasibleError, InputError
 from .params import Params, load_params
 from .thermal import heat_terms_W
@@ -174,29 +174,32 @@ def simulate(
         cycle = load_cycle(cycle)
     if not isinstance(params, Params):
         params = load_params(params)
-    integrator_code, use_measured, on_infeasible_code = option_codes(
-        integrator, drive_from, on_infeasible
-    )
+    if integrator == "exact" and drive_from == "speed" and on_infeasible == "stop":
+        integrator_code, use_measured, on_infeasible_code = _DEFAULT_OPTIONS
+    else:
+        integrator_code, use_measured, on_infeasible_code = option_codes(
+            integrator, drive_from, on_infeasible
+        )
     if drive_from == "current" and cycle.current_A is None:
         raise InputError(f"{cycle.name}: drive_from='current' needs a measured current channel")
 
     n = len(cycle)
     time_s = np.ascontiguousarray(cycle.time_s, dtype=float)
     speed = np.ascontiguousarray(cycle.speed_mps, dtype=float)
-    grade = cycle.grade if cycle.grade is not None and np.any(cycle.grade) else 0.0
-    wind = cycle.wind_mps if cycle.wind_mps is not None and np.any(cycle.wind_mps) else 0.0
+    # a constant ambient is one value (stride 0), a drive's channel one per sample
     if ambient_C is not None:
         _check_temperature("ambient_C", ambient_C)
-        ambient = np.full(n, float(ambient_C))
+        ambient, ambient_stride = np.array([float(ambient_C)]), 0
     elif cycle.ambient_C is not None:
-        ambient = np.ascontiguousarray(cycle.ambient_C, dtype=float)
+        ambient, ambient_stride = np.ascontiguousarray(cycle.ambient_C, dtype=float), 1
     else:
-        ambient = np.full(n, params.thermal.ambient_C)
+        ambient, ambient_stride = np.array([float(params.thermal.ambient_C)]), 0
     if t0_C is None:
         t0_C = params.thermal.initial_C
     if t0_C is None:
         t0_C = cycle.meta.get("initial_temperature_C", ambient[0])
-    _check_temperature("t0_C", t0_C)
+    if not (type(t0_C) is float and -80.0 <= t0_C <= 150.0):  # noqa: E721 - the common case
+        _check_temperature("t0_C", t0_C)
     if soc0_pct is None:
         soc0_pct = cycle.meta.get("initial_soc_pct", params.battery.soc_initial_pct)
     soc0 = float(soc0_pct)
@@ -205,19 +208,23 @@ def simulate(
 
     # the row speed and acceleration of the parameter set's convention (paper or interval)
     speed_row, accel = step_motion(time_s, speed, bool(params.vehicle.interval_speed))
-    sin_g, cos_g = slope(grade)
-    sin_g, cos_g, wind_arr, g_stride = _grade_channels(n, sin_g, cos_g, wind)
+    sin_g, cos_g, wind_arr, g_stride = _grade_channels(n, cycle.grade, cycle.wind_mps)
     if cycle.aux_power_W is not None:
         extra, extra_stride = np.ascontiguousarray(cycle.aux_power_W, dtype=float), 1
     else:
         extra, extra_stride = _ZERO, 0
-    pt = params.powertrain
     if cycle.aux_current_A is not None:
         aux_current, aux_stride = np.ascontiguousarray(cycle.aux_current_A, dtype=float), 1
     else:
-        aux_current, aux_stride = np.array([float(pt.aux_current_A)]), 0
+        aux_current, aux_stride = np.array([float(params.powertrain.aux_current_A)]), 0
     measured = np.ascontiguousarray(cycle.current_A, dtype=float) if use_measured else _ZERO
-    scalars = pack_scalars(params)
+    # the parameter set's vectors (kept on it, read-only to the loop); a copy only for the
+    # options of a charge, which the loop reads among them
+    scalars = pack_scalars(params, copy=False)
+    if charge_voltage_max_V is not None or soc_target_pct is not None:
+        scalars = scalars.copy()
+    elif charge_cutoff_current_A is not None:
+        scalars = scalars.copy()
     if charge_voltage_max_V is not None:
         scalars[L.P_V_MAX] = float(charge_voltage_max_V)
     if soc_target_pct is not None:
@@ -233,36 +240,40 @@ def simulate(
         heat, heat_stride = np.ascontiguousarray(cycle.heat_W, dtype=float), 1
     else:
         heat, heat_stride = _ZERO, 0
-    ocv, vehicle_vector = ocv_table(params), pack_vehicle(params)
-    # the compiled version of the loop without the parts of the step this run does not use
+    ocv, vehicle_vector = ocv_table(params), pack_vehicle(params, copy=False)
+    # the compiled version of the loop without the parts of the step this run does not use,
+    # and those parts (their output rows are constants, left to _ColumnBuilder)
     version = params_version(params)
+    parts = params_parts(params)
 
     # the kernel's inputs up to the outputs
     inputs = (
         time_s, speed_row, accel, sin_g, cos_g, wind_arr, g_stride, extra, extra_stride, heat,
-        heat_stride, aux_current, aux_stride, ambient, 1, pressure, pressure_stride, measured,
-        use_measured, btms_enable, btms_stride, ocv, scalars, vehicle_vector, float(t0_C), soc0,
-        integrator_code, on_infeasible_code, True if stop_at_floor is None else bool(stop_at_floor),
+        heat_stride, aux_current, aux_stride, ambient, ambient_stride, pressure,
+        pressure_stride, measured, use_measured, btms_enable, btms_stride, ocv, scalars,
+        vehicle_vector, float(t0_C), soc0, integrator_code, on_infeasible_code,
+        True if stop_at_floor is None else bool(stop_at_floor),
     )  # fmt: skip
 
-    def run_rows(m: int, out, summary_vector):
+    def run_rows(m: int, out, summary_vector, constants):
         """The kernel on the first ``m`` samples (all of them: ``m = n``)."""
         args = inputs
         if m != n:  # only after a guard cut: the inputs with a row per sample, cut to m
             per_sample = (
                 True, True, True, g_stride, g_stride, g_stride, False, extra_stride, False,
-                heat_stride, False, aux_stride, False, True, False, pressure_stride, False,
-                use_measured, False, btms_stride, False, False, False, False, False, False,
-                False, False, False,
+                heat_stride, False, aux_stride, False, ambient_stride, False, pressure_stride,
+                False, use_measured, False, btms_stride, False, False, False, False, False,
+                False, False, False, False,
             )  # fmt: skip
             args = tuple(x[:m] if cut else x for x, cut in zip(inputs, per_sample, strict=True))
         return engine_compile.kernel("run", jit, steps=m, version=version)(
-            *args, out, True, summary_vector, np.empty(L.N_CONSTANTS)
+            *args, out, _WRITE_ROWS, summary_vector, constants
         )
 
     out = np.empty((L.N_OUTPUTS, n))
     summary_vector = np.empty(L.N_SUMMARY)
-    rows, status, infeasible_row, floor_row = run_rows(n, out, summary_vector)
+    constants = np.empty(L.N_CONSTANTS)
+    rows, status, infeasible_row, floor_row = run_rows(n, out, summary_vector, constants)
     if rows == 0:
         raise InfeasibleError(
             f"{cycle.name}: the power demand at the first sample (t = {time_s[0]:.6g} s) exceeds "
@@ -270,17 +281,20 @@ def simulate(
             "--on-infeasible clip"
         )
     out = out[:, :rows]
-    ambient = ambient[:rows]
+    ambient = ambient[:rows] if ambient_stride else ambient
     summary_vector = summary_vector.tolist()  # floats: indexed many times below
     warnings = list(cycle.meta.get("warnings", []))
     status_name = L.STATUS_NAMES[status]
-    build = _ColumnBuilder(out, time_s[:rows], speed[:rows], accel[:rows], ambient, params)
-    if _sound(out, ambient, summary_vector, params):
+    build = _ColumnBuilder(
+        out, time_s[:rows], speed[:rows], accel[:rows], ambient, params, parts,
+        heat_stride != 0, constants[L.K_AIR_DENSITY],
+    )  # fmt: skip
+    written = _written_rows(params, parts, heat_stride != 0)
+    if _sound(out, written, ambient, summary_vector, params, jit):
         frame = None
-        soc = out[L.O_SOC]
-        if summary_vector[L.S_SOC_MAX] > 100.0 + 1e-9 or soc.min() < -1e-9:
+        if summary_vector[L.S_SOC_MAX] > 100.0 + 1e-9 or out[L.O_SOC].min() < -1e-9:
             guards.soc_warnings(
-                soc, time_s[:rows], warnings, stopped_at_floor=status_name == "soc-floor"
+                out[L.O_SOC], time_s[:rows], warnings, stopped_at_floor=status_name == "soc-floor"
             )
     else:
         # something is not finite or not physical: the guard finds the first such row in any
@@ -292,7 +306,7 @@ def simulate(
             # the summary of the rows kept, not of the run past its failure: the same kernel
             # on the first `kept` samples gives those rows and their accumulators
             summary_vector = np.empty(L.N_SUMMARY)
-            run_rows(kept, np.empty((L.N_OUTPUTS, kept)), summary_vector)
+            run_rows(kept, np.empty((L.N_OUTPUTS, kept)), summary_vector, constants)
             summary_vector = summary_vector.tolist()
     _physics_warnings(summary_vector, time_s, params, warnings)
     if params.hvac.enabled and cycle.aux_power_W is not None and np.any(cycle.aux_power_W):
@@ -302,9 +316,10 @@ def simulate(
             "--hvac model leaves the logged channel out"
         )
     if frame is None:
+        # without the responses the limit row is LIMIT_NONE throughout (not written)
         _limit_warnings(
-            time_s[:rows], out[L.O_LIMIT], out[L.O_SOC], summary_vector, warnings,
-            from_summary=True,
+            time_s[:rows], out[L.O_LIMIT] if parts["responsive"] else None, out[L.O_SOC],
+            summary_vector, warnings, from_summary=True,
         )  # fmt: skip
     else:
         limit = np.where(frame["trace_miss"] != 0, L.LIMIT_TRACE_MISS, L.LIMIT_NONE)
@@ -324,17 +339,55 @@ def simulate(
     return Result(frame, summary, warnings, params, cycle, status_name, _build=build)
 
 
+_DEFAULT_OPTIONS = (L.INTEGRATOR_EXACT, False, L.ON_INFEASIBLE_STOP)
+#: The rows the loop writes for :func:`simulate`: those that vary in the run (the constant
+#: ones are filled in by ``_ColumnBuilder`` when the time series is asked for).
+_WRITE_ROWS = L.ROWS_VARYING
+
+
+def params_parts(params: Params) -> dict[str, bool]:
+    """:func:`evtherm.engine.loop.run_parts` of one parameter set, as bools, computed once and
+    kept on it (a parameter set is immutable)."""
+    cached = params.__dict__.get("_run_parts")
+    if cached is None:
+        parts = run_parts(pack_scalars(params), pack_vehicle(params))
+        cached = {name: bool(value) for name, value in parts.items()}
+        object.__setattr__(params, "_run_parts", cached)
+    return cached
+
+
 class _ColumnBuilder:
-    """The time series of a run from the loop's output rows (called once, on first access)."""
+    """The time series of a run from the loop's output rows (called once, on first access).
 
-    __slots__ = ("out", "time_s", "speed", "accel", "ambient", "params")
+    The loop writes the rows that vary in the run (``layout.ROWS_VARYING``); those of the
+    parts of the step the run does not use (``parts``: :func:`params_parts`) hold their
+    constants (:data:`evtherm.engine.layout.CONSTANT_ROWS`), filled in here."""
 
-    def __init__(self, out, time_s, speed, accel, ambient, params: Params) -> None:
+    __slots__ = ("out", "time_s", "speed", "accel", "ambient", "params", "parts", "heat",
+                 "air_density")  # fmt: skip
+
+    def __init__(
+        self, out, time_s, speed, accel, ambient, params: Params, parts, heat, air_density
+    ) -> None:
         self.out, self.time_s, self.speed, self.accel = out, time_s, speed, accel
-        self.ambient, self.params = ambient, params
+        self.ambient, self.params, self.parts = ambient, params, parts
+        self.heat, self.air_density = heat, air_density
+
+    def fill_constants(self) -> None:
+        """The rows the loop left to the caller, with their constants."""
+        for part, rows in L.CONSTANT_ROWS.items():
+            if self.parts[part]:
+                continue
+            for k, value in rows:
+                if k == L.O_HEAT_TO_PACK and self.heat:
+                    continue  # the drive's heat channel: written by the loop
+                self.out[k] = self.air_density if value is None else value
 
     def __call__(self) -> dict[str, np.ndarray]:
+        self.fill_constants()
         out, params = self.out, self.params
+        if self.ambient.size != out.shape[1]:  # a constant ambient (one value)
+            self.ambient = np.full(out.shape[1], self.ambient[0])
         current = out[L.O_CURRENT]
         voltage = out[L.O_VOLTAGE]
         temperature = out[L.O_TEMPERATURE]
@@ -401,31 +454,53 @@ class _ColumnBuilder:
 _SAFE_MAGNITUDE = 1e100
 
 
-def _sound(out: np.ndarray, ambient: np.ndarray, sv, params: Params) -> bool:
+def _sound(out: np.ndarray, written, ambient: np.ndarray, sv, params: Params, jit) -> bool:
     """True when the guard of :func:`evtherm.guards.finish_run` would find nothing: every
     output finite, the temperatures physical, and the magnitudes such that the derived columns
-    (power, heat terms: products of two or three of them) are finite too. A few reductions
-    (the largest and smallest output and ambient; a NaN propagates through them) instead of
-    one per column; False sends the run through the guard itself, which finds the first bad
+    (power, heat terms: products of two or three of them) are finite too. One compiled pass
+    over the rows the loop wrote (``written``; the others hold finite constants) sums their
+    magnitudes (:func:`evtherm.engine.checks.magnitude`: NaN or inf when one is, and at least
+    the largest); False sends the run through the guard itself, which finds the first bad
     row."""
-    if out.shape[1] == 0:
+    rows = out.shape[1]
+    if rows == 0:
         return True
-    # the cabin and loop rows hold NaN when there is no cabin or loop (no column for the guard)
-    loop = params.hvac.enabled and params.hvac.heater_loop
-    rows = out if loop else out[: L.O_LOOP]
-    if params.hvac.enabled:
-        parts = (rows,)
-    else:
-        parts = (rows[: L.O_CABIN], rows[L.O_CABIN + 1 :])
-    values = [_parameter_scale(params), ambient.max(), ambient.min()]
-    for part in parts:
-        if part.size:
-            values += [part.max(), part.min()]
+    # compiled where the run's loop was (numba loaded); NumPy in a plain-Python process
+    compiled = jit is True or (jit == "auto" and engine_compile.prefer_compiled(0))
+    total = engine_compile.kernel("magnitude", compiled)(out, written, rows)
     return (
-        all(abs(v) < _SAFE_MAGNITUDE for v in values)  # False for NaN
+        total < _SAFE_MAGNITUDE  # False for NaN
+        and _parameter_scale(params) < _SAFE_MAGNITUDE
+        # a drive's ambient channel (a constant one is checked where it is set)
+        and (ambient.size == 1 or abs(float(ambient.max())) < _SAFE_MAGNITUDE)
+        and (ambient.size == 1 or abs(float(ambient.min())) < _SAFE_MAGNITUDE)
         and guards.ABSOLUTE_ZERO_C <= sv[L.S_TEMP_MIN]
         and sv[L.S_TEMP_MAX] <= guards.MAX_TEMPERATURE_C
     )
+
+
+def _written_rows(params: Params, parts: dict[str, bool], heat: bool) -> np.ndarray:
+    """The output rows the loop writes for a run of ``params`` (``ROWS_VARYING``) whose values
+    are states or results (not the NaN of a cabin or loop a run does not have); ``heat``: the
+    drive has a heat channel. Kept on the parameter set."""
+    key = "_written_rows_heat" if heat else "_written_rows"
+    cached = params.__dict__.get(key)
+    if cached is None:
+        rows = [L.O_CURRENT, L.O_VOLTAGE, L.O_OCV, L.O_TEMPERATURE, L.O_SOC, L.O_CHARGE,
+                L.O_ENERGY, L.O_DISTANCE, L.O_ETA, L.O_FORCE]  # fmt: skip
+        if parts["general"]:
+            rows += [L.O_BTMS_HEAT, L.O_BTMS_ELEC, L.O_MODE]
+        if parts["responsive"]:
+            rows += [L.O_R_FACTOR, L.O_AIR_DENSITY, L.O_LIMIT]
+        if parts["cabin"] or heat:
+            rows.append(L.O_HEAT_TO_PACK)
+        if parts["cabin"]:
+            rows += [L.O_CABIN, L.O_HVAC_ELEC, L.O_HVAC_HEAT]
+            if params.hvac.heater_loop:
+                rows.append(L.O_LOOP)
+        cached = np.array(sorted(rows), dtype=np.int64)
+        object.__setattr__(params, key, cached)
+    return cached
 
 
 def _parameter_scale(params: Params) -> float:
@@ -481,11 +556,13 @@ def _limit_warnings(t, limit, soc, sv, warnings: list[str], from_summary: bool =
     ``from_summary`` the flagged seconds are the loop's own sums (``S_TRACE_MISS_S``,
     ``S_REGEN_LIMITED_S``: the same sums over the same rows), else they are summed here."""
     t = np.asarray(t)
-    limit = np.asarray(limit)
-    if from_summary and sv[L.S_TRACE_MISS_S] == 0.0 and sv[L.S_REGEN_LIMITED_S] == 0.0:
+    if limit is None:  # a run without the responses: no limit acted
+        flagged = False
+    elif from_summary and sv[L.S_TRACE_MISS_S] == 0.0 and sv[L.S_REGEN_LIMITED_S] == 0.0:
         # no flagged row held for any time: only the last row (held over nothing) may be one
         flagged = bool(limit.size) and limit[-1] > L.LIMIT_NONE
     else:
+        limit = np.asarray(limit)
         flagged = bool(limit.size) and limit.max() > L.LIMIT_NONE
     if flagged:
         miss = limit == L.LIMIT_TRACE_MISS
@@ -657,12 +734,18 @@ _NAN = np.full(1, np.nan)
 _TRUE = np.ones(1, dtype=bool)
 
 
-def _grade_channels(n: int, sin_g, cos_g, wind):
-    """Grade and wind as the loop's channels: one shared stride, 0 when both are constant."""
-    if np.ndim(sin_g) == 0 and np.ndim(wind) == 0:
-        return (np.array([float(sin_g)]), np.array([float(cos_g)]), np.array([float(wind)]), 0)
+def _grade_channels(n: int, grade, wind):
+    """A drive's grade and wind (None, or one value per sample) as the loop's channels: their
+    sine, cosine and wind, with one shared stride, 0 when both are constant."""
+    if grade is not None and not np.any(grade):
+        grade = None
+    if wind is not None and not np.any(wind):
+        wind = None
+    if grade is None and wind is None:
+        return _ZERO, _ONE, _ZERO, 0
+    sin_g, cos_g = slope(0.0 if grade is None else grade)
 
     def full(x):
         return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), (n,)))
 
-    return full(sin_g), full(cos_g), full(wind), 1
+    return full(sin_g), full(cos_g), full(0.0 if wind is None else wind), 1

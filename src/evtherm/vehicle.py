@@ -98,10 +98,16 @@ def step_motion(
     v = np.asarray(speed_mps, dtype=float)
     if not interval:
         return v, acceleration_backward(t, v)
-    speed = v.copy()
-    accel = np.zeros_like(v)
-    speed[:-1] = 0.5 * (v[:-1] + v[1:])
-    accel[:-1] = np.diff(v) / np.diff(t)
+    # into preallocated rows (no temporaries: a run's per-call cost on a short cycle)
+    speed = np.empty_like(v)
+    accel = np.empty_like(v)
+    if v.size:
+        np.add(v[:-1], v[1:], out=speed[:-1])
+        np.multiply(speed[:-1], 0.5, out=speed[:-1])
+        speed[-1] = v[-1]
+        np.subtract(v[1:], v[:-1], out=accel[:-1])
+        np.divide(accel[:-1], t[1:] - t[:-1], out=accel[:-1])
+        accel[-1] = 0.0
     return speed, accel
 
 

@@ -40,13 +40,21 @@ REGISTRY: dict[str, tuple[str, str, bool]] = {
     # small batch in an environment whose batch kernels are not compiled yet
     "batch_run": ("evtherm.engine.loop", "batch_run", False),
     "identify_temperature": ("evtherm.identify.thermal", "temperature_kernel", False),
+    # the bound simulate() checks a run's outputs by (engine.checks)
+    "magnitude": ("evtherm.engine.checks", "magnitude", False),
 }
+#: Kernels whose plain version is another function of their module (a NumPy one: a Python
+#: loop over every entry would cost more than it saves).
+PLAIN: dict[str, str] = {"magnitude": "magnitude_numpy"}
+#: fastmath flags of a kernel (none for the physics: its arithmetic is IEEE, bit for bit).
+FASTMATH: dict[str, set[str]] = {"magnitude": {"reassoc"}}
 #: The functions of a kernel module that its kernels call (compiled with them, not inlined).
 HELPERS: dict[str, tuple[str, ...]] = {
     "evtherm.engine.loop": ("run", "batch_run"),
     "evtherm.engine.lanes": ("lanes_step", "load_segment", "lanes_block"),
     "evtherm.engine.online": ("_advance_state", "_row_into"),
     "evtherm.identify.thermal": ("_dphi",),
+    "evtherm.engine.checks": (),
 }
 #: What a kernel is called for, in the line printed during a long compile.
 PURPOSE = {
@@ -56,11 +64,15 @@ PURPOSE = {
     "online": "online step",
     "batch_run": "simulation",
     "identify_temperature": "identification",
+    "magnitude": "simulation",
 }
 #: A first call longer than this [s] prints one line on a terminal.
 NOTICE_AFTER_S = 1.0
 
 _ready: dict[tuple[str, bool], Any] = {}
+#: (name, version as given) -> the kernel :func:`kernel` returns for a compiled choice, once
+#: it has run (its first call done)
+_loaded: dict[tuple, Any] = {}
 _namespaces: dict[str, dict] = {}
 _kernels: dict[str, Any] = {}
 _state: dict[str, Any] = {}
@@ -147,6 +159,16 @@ def kernel(name: str, jit: bool | str = True, steps: int = 0, version=None):
     marked False; None is the version with all of them, decided at run time. Plain Python has
     one version.
     """
+    given = version if version is None or isinstance(version, tuple) else None
+    compiled_choice = (jit is True or (jit == "auto" and prefer_compiled(steps))) and (
+        given is not None or version is None
+    )
+    if compiled_choice:
+        # a compiled kernel after its first call: one dict look-up (simulate() calls this
+        # for every run)
+        hit = _loaded.get((name, given))
+        if hit is not None:
+            return hit
     auto = jit == "auto"
     jit = resolve_jit(jit, steps)
     if name == "lanes":
@@ -159,11 +181,13 @@ def kernel(name: str, jit: bool | str = True, steps: int = 0, version=None):
     key = (name, jit) if version == FULL_VERSION else (name, jit, version)
     hit = _ready.get(key)
     if hit is not None:
+        if compiled_choice and not isinstance(hit, _FirstCall):
+            _loaded[(name, given)] = hit
         return hit
     module_name, function, parallel = REGISTRY[name]
     module = import_module(module_name)
     if not jit or _numba() is None:
-        plain = getattr(module, function)
+        plain = getattr(module, PLAIN.get(name, function))
         if name in ON_LISTS:
             plain = _on_lists(plain, ON_LISTS[name])
         _ready[key] = plain
@@ -180,7 +204,9 @@ def kernel(name: str, jit: bool | str = True, steps: int = 0, version=None):
     else:
         compiled = _kernels.get(key)
         if compiled is None:
-            compiled = _jit(getattr(module, function), namespace, parallel, suffix=suffix)
+            compiled = _jit(
+                getattr(module, function), namespace, parallel, suffix, FASTMATH.get(name)
+            )
             _kernels[key] = compiled
     return _FirstCall(name, compiled, key=key)
 
@@ -467,11 +493,12 @@ def _namespace(module, constants: dict | None = None, suffix: str = "") -> dict:
     return ns
 
 
-def _jit(func, namespace: dict, parallel: bool, suffix: str = ""):
+def _jit(func, namespace: dict, parallel: bool, suffix: str = "", fastmath=None):
     """``func`` compiled against ``namespace``, cached on disk under the engine's hash.
 
     ``suffix`` names a version of ``func`` compiled with other globals (its own cache file and
-    key: numba's cache knows a function by its name and code, not its globals)."""
+    key: numba's cache knows a function by its name and code, not its globals); ``fastmath``
+    a set of LLVM fast-math flags (:data:`FASTMATH`)."""
     numba = _numba()
     from numba.core.caching import FunctionCache
 
@@ -484,6 +511,8 @@ def _jit(func, namespace: dict, parallel: bool, suffix: str = ""):
     options = {"nogil": True, "error_model": "numpy"}
     if parallel:
         options["parallel"] = True
+    if fastmath:
+        options["fastmath"] = set(fastmath)
     clone = _clone(func, namespace)
     if suffix:
         clone.__qualname__ = f"{func.__qualname__}_{suffix}"

@@ -101,10 +101,20 @@ class _Vector:
     def size(self) -> int:
         return len(self.slots)
 
-    def pack(self, params) -> np.ndarray:
+    def pack(self, params, copy: bool = True) -> np.ndarray:
         """The vector of ``params``, computed once per parameter set (the set is immutable)
-        and kept on it; a copy is returned, so callers may set run options in it."""
+        and kept on it; a copy is returned, so callers may set run options in it.
+
+        ``copy=False`` returns the kept vector for a kernel that only reads it (writable to
+        NumPy, so that numba types it as every other caller's vector: one compiled version;
+        :func:`evtherm.simulate` passes it so, and never writes to it)."""
         attr = f"_packed_{self.name}"
+        if not copy:
+            shared = params.__dict__.get(attr + "_shared")
+            if shared is None:
+                shared = self.pack(params)
+                object.__setattr__(params, attr + "_shared", shared)
+            return shared
         cached = params.__dict__.get(attr)
         if cached is None:
             values = []
@@ -301,14 +311,16 @@ N_VEHICLE = _V.size
 SLOTS: tuple[Slot, ...] = tuple(_S.slots) + tuple(_V.slots)
 
 
-def pack_scalars(params) -> np.ndarray:
-    """The ``P_*`` vector of a parameter set (generated from :data:`SLOTS`)."""
-    return _S.pack(params)
+def pack_scalars(params, copy: bool = True) -> np.ndarray:
+    """The ``P_*`` vector of a parameter set (generated from :data:`SLOTS`; ``copy``: see
+    ``_Vector.pack``)."""
+    return _S.pack(params, copy)
 
 
-def pack_vehicle(params) -> np.ndarray:
-    """The ``V_*`` vector of a parameter set (generated from :data:`SLOTS`)."""
-    return _V.pack(params)
+def pack_vehicle(params, copy: bool = True) -> np.ndarray:
+    """The ``V_*`` vector of a parameter set (generated from :data:`SLOTS`; ``copy``: see
+    ``_Vector.pack``)."""
+    return _V.pack(params, copy)
 
 
 #: Parameter keys a Monte-Carlo writes straight into the packed arrays: key -> (array, column);
@@ -369,6 +381,8 @@ N_OUTPUTS = 21
 #: that can vary in this run; those constant for it (:func:`evtherm.engine.loop.run_parts`:
 #: the parts of the step it does not use) are the caller's (True writes every row).
 ROWS_VARYING = 2
+#: ``write_rows``: every row (an int, as the other codes: one compiled typing of the loop).
+ROWS_EVERY = 1
 #: The rows that are constant without a part of the step, and their value there (air density:
 #: the run's own constant, ``None`` here): without the BTMS thermostat (``general``), without
 #: the responses to temperature and load, without the cabin (which in a batch, with no heat

@@ -1,0 +1,140 @@
+"""simulate()'s cheap output path: the loop writes only the rows that vary in a run, the
+constant ones are filled in afterwards, and one compiled pass (engine.checks.magnitude) stands
+for the guard's reductions. Each is held to what it replaces: the rows the loop writes when
+asked for every row, an independent sum of magnitudes, and the guard's own verdict."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from evtherm import Cycle, load_cycle, load_params, simulate, simulation
+from evtherm.engine import checks
+from evtherm.engine import compile as engine_compile
+from evtherm.engine import layout as L
+
+
+def _cases():
+    leaf = load_params("nissan-leaf-2013")
+    i3 = load_params("bmw-i3-60ah")
+    udds = load_cycle("udds")
+    t = np.arange(0.0, 900.0)
+    v = np.clip(12.0 + 8.0 * np.sin(t / 40.0), 0.0, None)
+    heated = Cycle(t, v, name="heat channel", heat_W=200.0 + 150.0 * np.cos(t / 60.0))
+    return {
+        "paper (lean version)": (udds, load_params("paper-table2"), {}),
+        "default Leaf, cold (responses, limits)": (udds, leaf, {"ambient_C": -5.0}),
+        "Leaf with a BTMS heater (thermostat)": (
+            udds,
+            leaf.with_values({"btms.heating_setpoint_C": 15.0, "btms.heating_power_W": 2000.0}),
+            {"ambient_C": -10.0, "t0_C": 0.0},
+        ),
+        "i3, cabin and heater loop": (
+            udds,
+            i3.with_values({"hvac.enabled": 1.0}),
+            {"ambient_C": 0.0},
+        ),
+        "i3, lumped cabin (loop NaN)": (
+            udds,
+            i3.with_values({"hvac.enabled": 1.0, "hvac.heater_loop": 0.0}),
+            {"ambient_C": 2.0},
+        ),
+        "a drive's heat channel, no cabin": (
+            heated,
+            load_params("paper-table2").with_values({"vehicle.air_density_kg_m3": 1.1}),
+            {},
+        ),
+    }
+
+
+CASES = _cases()
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_filled_rows_equal_the_rows_the_loop_writes(case, monkeypatch):
+    """Every column of the time series, the derived ones included, is the same whether the
+    loop writes every row or only the varying ones and the rest is filled in."""
+    cycle, params, options = CASES[case]
+    varying = simulate(cycle, params, jit=True, **options)
+    a = varying.timeseries  # built (and filled in) now, before the patch below
+    monkeypatch.setattr(simulation, "_WRITE_ROWS", L.ROWS_EVERY)
+    # the loop's own rows, nothing filled in
+    monkeypatch.setattr(simulation._ColumnBuilder, "fill_constants", lambda self: None)
+    every = simulate(cycle, params, jit=True, **options)
+    # the rows the check leaves out hold one value through the run (a constant, or the NaN of
+    # a cabin or loop the run does not have): nothing that varies escapes the check
+    out = every._build.out
+    heat = cycle.heat_W is not None
+    written = simulation._written_rows(params, simulation.params_parts(params), heat)
+    for k in sorted(set(range(L.N_OUTPUTS)) - set(written.tolist())):
+        assert np.unique(out[k]).size == 1 or np.isnan(out[k]).all(), k
+    b = every.timeseries
+    assert list(a.columns) == list(b.columns)
+    for column in a.columns:
+        np.testing.assert_array_equal(a[column].to_numpy(), b[column].to_numpy(), err_msg=column)
+    assert varying.summary == every.summary
+
+
+def _fsum_of_magnitudes(out, rows, n):
+    return math.fsum(abs(float(x)) for k in rows for x in out[k, :n])
+
+
+@pytest.mark.parametrize("jit", [True, False])
+def test_magnitude_is_a_sum_of_magnitudes(jit):
+    rng = np.random.default_rng(5)
+    out = rng.normal(0.0, 1e3, (L.N_OUTPUTS, 257))
+    rows = np.array([0, 3, 4, 11, 20], dtype=np.int64)
+    got = engine_compile.kernel("magnitude", jit)(out, rows, 200)
+    assert got == pytest.approx(_fsum_of_magnitudes(out, rows, 200), rel=1e-12)
+    # a row not asked for does not count; a NaN or inf in one that is gives NaN or inf
+    out[5, 7] = math.nan
+    assert math.isfinite(engine_compile.kernel("magnitude", jit)(out, rows, 200))
+    out[3, 199] = -math.inf
+    assert engine_compile.kernel("magnitude", jit)(out, rows, 200) == math.inf
+    out[3, 199] = math.nan
+    assert math.isnan(engine_compile.kernel("magnitude", jit)(out, rows, 200))
+    # entries past n are not read
+    out[3, 199] = 1.0
+    out[4, 250] = math.nan
+    assert math.isfinite(engine_compile.kernel("magnitude", jit)(out, rows, 200))
+    assert checks.magnitude_numpy(out, rows[:0], 200) == 0.0
+
+
+def test_sound_sees_a_bad_value_in_every_written_row_and_only_there():
+    """``_sound`` is False for a NaN, an inf or a magnitude the derived columns would overflow
+    on, in any row the loop wrote; a NaN in a row it did not write (the cabin of a run without
+    one) is not an output."""
+    params = load_params("nissan-leaf-2013")
+    parts = simulation.params_parts(params)
+    written = simulation._written_rows(params, parts, heat=False)
+    assert L.O_CABIN not in written and L.O_CURRENT in written and L.O_R_FACTOR in written
+    n = 50
+    out = np.ones((L.N_OUTPUTS, n))
+    sv = [0.0] * L.N_SUMMARY
+    sv[L.S_TEMP_MIN], sv[L.S_TEMP_MAX] = 20.0, 30.0
+    ambient = np.array([20.0])
+    assert simulation._sound(out, written, ambient, sv, params, True)
+    for k in written:
+        for bad in (math.nan, math.inf, 1e150):
+            spoiled = out.copy()
+            spoiled[k, n // 2] = bad
+            assert not simulation._sound(spoiled, written, ambient, sv, params, True), (k, bad)
+    spoiled = out.copy()
+    spoiled[L.O_CABIN] = math.nan
+    assert simulation._sound(spoiled, written, ambient, sv, params, True)
+
+
+def test_a_runaway_run_still_goes_through_the_guard():
+    """A pack of 1 J/K with Euler steps: the loop's outputs blow up, the check sends the run
+    through the guard, which ends it as a numerical failure before the first bad row."""
+    off = ("battery.activation_energy_J_mol", "battery.cutoff_voltage_V",
+           "battery.charge_power_limit_W", "battery.discharge_power_limit_W")  # fmt: skip
+    p = load_params().with_values({**dict.fromkeys(off, 0.0), "thermal.heat_capacity_J_K": 1.0})
+    with np.errstate(all="ignore"):
+        result = simulate("sinusoid", p, integrator="euler", jit=True)
+    assert result.status == "numerical_failure"
+    assert np.isfinite(
+        result.timeseries.drop(columns=["cabin_C"], errors="ignore").to_numpy()
+    ).all()
