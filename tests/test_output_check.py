@@ -1,5 +1,5 @@
 """simulate()'s cheap output path: the loop writes only the rows that vary in a run, the
-constant ones are filled in afterwards, and one compiled pass (engine.checks.magnitude) stands
+constant ones are filled in afterwards, and one compiled pass (engine.arrays.magnitude) stands
 for the guard's reductions. Each is held to what it replaces: the rows the loop writes when
 asked for every row, an independent sum of magnitudes, and the guard's own verdict."""
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from evtherm import Cycle, load_cycle, load_params, simulate, simulation
-from evtherm.engine import checks
+from evtherm.engine import arrays
 from evtherm.engine import compile as engine_compile
 from evtherm.engine import layout as L
 
@@ -99,7 +99,7 @@ def test_magnitude_is_a_sum_of_magnitudes(jit):
     out[3, 199] = 1.0
     out[4, 250] = math.nan
     assert math.isfinite(engine_compile.kernel("magnitude", jit)(out, rows, 200))
-    assert checks.magnitude_numpy(out, rows[:0], 200) == 0.0
+    assert arrays.magnitude_numpy(out, rows[:0], 200) == 0.0
 
 
 def test_sound_sees_a_bad_value_in_every_written_row_and_only_there():
@@ -138,3 +138,29 @@ def test_a_runaway_run_still_goes_through_the_guard():
     assert np.isfinite(
         result.timeseries.drop(columns=["cabin_C"], errors="ignore").to_numpy()
     ).all()
+
+
+@pytest.mark.parametrize("interval", [False, True])
+@pytest.mark.parametrize("jit", [True, False])
+def test_motion_rows_equal_step_motion(interval, jit):
+    """The compiled motion rows are vehicle.step_motion's (the documented NumPy function) to
+    the bit, on uneven steps, and on a drive of one and two samples."""
+    from evtherm.vehicle import step_motion
+
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 3, 500):
+        t = np.cumsum(rng.uniform(0.05, 3.0, n))
+        v = rng.uniform(0.0, 40.0, n)
+        speed, accel = np.empty(n), np.empty(n)
+        engine_compile.kernel("motion", jit)(t, v, interval, speed, accel)
+        want_speed, want_accel = step_motion(t, v, interval)
+        np.testing.assert_array_equal(speed, want_speed)
+        np.testing.assert_array_equal(accel, want_accel)
+    # and both against the conventions written out here
+    t, v = np.array([0.0, 1.0, 3.0]), np.array([0.0, 2.0, 2.0])
+    speed, accel = np.empty(3), np.empty(3)
+    engine_compile.kernel("motion", jit)(t, v, interval, speed, accel)
+    if interval:
+        assert speed.tolist() == [1.0, 2.0, 2.0] and accel.tolist() == [2.0, 0.0, 0.0]
+    else:
+        assert speed.tolist() == [0.0, 2.0, 2.0] and accel.tolist() == [0.0, 2.0, 0.0]

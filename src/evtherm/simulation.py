@@ -23,7 +23,7 @@ from .engine.loop import params_version, run_parts
 from .errors import InfeasibleError, InputError
 from .params import Params, load_params
 from .thermal import heat_terms_W
-from .vehicle import pressure_at_elevation_Pa, slope, step_motion
+from .vehicle import pressure_at_elevation_Pa, slope
 
 TIMESERIES_COLUMNS = [
     "time_s", "speed_mps", "accel_mps2", "force_N", "current_A", "voltage_V", "power_W",
@@ -197,7 +197,7 @@ def simulate(
     if t0_C is None:
         t0_C = params.thermal.initial_C
     if t0_C is None:
-        t0_C = cycle.meta.get("initial_temperature_C", ambient[0])
+        t0_C = cycle.meta.get("initial_temperature_C", float(ambient[0]))
     if not (type(t0_C) is float and -80.0 <= t0_C <= 150.0):  # noqa: E721 - the common case
         _check_temperature("t0_C", t0_C)
     if soc0_pct is None:
@@ -207,7 +207,10 @@ def simulate(
         raise InputError(f"soc0_pct = {soc0_pct!r}: expected a value in [0, 100]")
 
     # the row speed and acceleration of the parameter set's convention (paper or interval)
-    speed_row, accel = step_motion(time_s, speed, bool(params.vehicle.interval_speed))
+    speed_row, accel = np.empty(n), np.empty(n)
+    engine_compile.kernel("motion", _compiled(jit))(
+        time_s, speed, bool(params.vehicle.interval_speed), speed_row, accel
+    )
     sin_g, cos_g, wind_arr, g_stride = _grade_channels(n, cycle.grade, cycle.wind_mps)
     if cycle.aux_power_W is not None:
         extra, extra_stride = np.ascontiguousarray(cycle.aux_power_W, dtype=float), 1
@@ -465,9 +468,7 @@ def _sound(out: np.ndarray, written, ambient: np.ndarray, sv, params: Params, ji
     rows = out.shape[1]
     if rows == 0:
         return True
-    # compiled where the run's loop was (numba loaded); NumPy in a plain-Python process
-    compiled = jit is True or (jit == "auto" and engine_compile.prefer_compiled(0))
-    total = engine_compile.kernel("magnitude", compiled)(out, written, rows)
+    total = engine_compile.kernel("magnitude", _compiled(jit))(out, written, rows)
     return (
         total < _SAFE_MAGNITUDE  # False for NaN
         and _parameter_scale(params) < _SAFE_MAGNITUDE
@@ -477,6 +478,12 @@ def _sound(out: np.ndarray, written, ambient: np.ndarray, sv, params: Params, ji
         and guards.ABSOLUTE_ZERO_C <= sv[L.S_TEMP_MIN]
         and sv[L.S_TEMP_MAX] <= guards.MAX_TEMPERATURE_C
     )
+
+
+def _compiled(jit) -> bool:
+    """The passes around the loop (:mod:`evtherm.engine.arrays`): compiled where numba is (or
+    is to be) loaded, NumPy in a plain-Python process; their budget is not the loop's."""
+    return jit is True or (jit == "auto" and engine_compile.prefer_compiled(0))
 
 
 def _written_rows(params: Params, parts: dict[str, bool], heat: bool) -> np.ndarray:

@@ -40,12 +40,14 @@ REGISTRY: dict[str, tuple[str, str, bool]] = {
     # small batch in an environment whose batch kernels are not compiled yet
     "batch_run": ("evtherm.engine.loop", "batch_run", False),
     "identify_temperature": ("evtherm.identify.thermal", "temperature_kernel", False),
-    # the bound simulate() checks a run's outputs by (engine.checks)
-    "magnitude": ("evtherm.engine.checks", "magnitude", False),
+    # simulate()'s passes over a run's arrays (engine.arrays): the motion rows before the
+    # loop, the bound its outputs are checked by after it
+    "motion": ("evtherm.engine.arrays", "motion_rows", False),
+    "magnitude": ("evtherm.engine.arrays", "magnitude", False),
 }
 #: Kernels whose plain version is another function of their module (a NumPy one: a Python
 #: loop over every entry would cost more than it saves).
-PLAIN: dict[str, str] = {"magnitude": "magnitude_numpy"}
+PLAIN: dict[str, str] = {"motion": "motion_rows_numpy", "magnitude": "magnitude_numpy"}
 #: fastmath flags of a kernel (none for the physics: its arithmetic is IEEE, bit for bit).
 FASTMATH: dict[str, set[str]] = {"magnitude": {"reassoc"}}
 #: The functions of a kernel module that its kernels call (compiled with them, not inlined).
@@ -54,7 +56,7 @@ HELPERS: dict[str, tuple[str, ...]] = {
     "evtherm.engine.lanes": ("lanes_step", "load_segment", "lanes_block"),
     "evtherm.engine.online": ("_advance_state", "_row_into"),
     "evtherm.identify.thermal": ("_dphi",),
-    "evtherm.engine.checks": (),
+    "evtherm.engine.arrays": (),
 }
 #: What a kernel is called for, in the line printed during a long compile.
 PURPOSE = {
@@ -64,6 +66,7 @@ PURPOSE = {
     "online": "online step",
     "batch_run": "simulation",
     "identify_temperature": "identification",
+    "motion": "simulation",
     "magnitude": "simulation",
 }
 #: A first call longer than this [s] prints one line on a terminal.

@@ -1,0 +1,62 @@
+"""Compiled passes over a run's arrays, before the loop and after it.
+
+- :func:`motion_rows`: the speed and acceleration each row of a run is computed with, in
+  the convention of the parameter set (the compiled twin of :func:`evtherm.vehicle.step_motion`,
+  held equal to it by ``tests/test_output_check.py``): one pass instead of NumPy's several.
+- :func:`magnitude`: the sum of the magnitudes of the rows a run wrote, the bound
+  :func:`evtherm.simulate` checks its outputs by. The sum is finite and below a bound exactly
+  when every entry is (a NaN or an inf anywhere makes it NaN or inf), and it is at least the
+  largest entry. The kernel is compiled with reassociation allowed (any order of the sum is
+  such a bound), so the pass is vectorised.
+
+``*_numpy`` are the same with NumPy, for a process that runs without the compiled kernels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def motion_rows(time_s, speed_mps, interval, speed_row, accel):
+    """Row speed and acceleration into ``speed_row`` and ``accel`` (as long as the drive).
+
+    ``interval`` False (the paper, Eq. 15): the sample speed and the backward difference,
+    0 at the first row. True: the interval's mean speed and its acceleration, the last row
+    (held over nothing) the last speed and 0."""
+    n = speed_mps.size
+    if n == 0:
+        return
+    if interval:
+        for j in range(n - 1):
+            speed_row[j] = 0.5 * (speed_mps[j] + speed_mps[j + 1])
+            accel[j] = (speed_mps[j + 1] - speed_mps[j]) / (time_s[j + 1] - time_s[j])
+        speed_row[n - 1] = speed_mps[n - 1]
+        accel[n - 1] = 0.0
+    else:
+        speed_row[0] = speed_mps[0]
+        accel[0] = 0.0
+        for j in range(1, n):
+            speed_row[j] = speed_mps[j]
+            accel[j] = (speed_mps[j] - speed_mps[j - 1]) / (time_s[j] - time_s[j - 1])
+
+
+def motion_rows_numpy(time_s, speed_mps, interval, speed_row, accel):
+    """:func:`motion_rows` through :func:`evtherm.vehicle.step_motion`."""
+    from ..vehicle import step_motion
+
+    speed_row[:], accel[:] = step_motion(time_s, speed_mps, bool(interval))
+
+
+def magnitude(out, rows, n):
+    """``sum |out[k, j]|`` over the rows ``k`` in ``rows`` (int64 array) and ``j < n``."""
+    total = 0.0
+    for k in rows:
+        row = out[k]
+        for j in range(n):
+            total += abs(row[j])
+    return total
+
+
+def magnitude_numpy(out, rows, n):
+    """:func:`magnitude` with NumPy (a plain-Python process: no loop over the entries)."""
+    return float(np.abs(out[rows, :n]).sum()) if len(rows) else 0.0
