@@ -449,6 +449,13 @@ def _clone(func, namespace: dict):
 #: code. The other kernels call them as compiled functions (LLVM still inlines what pays), which
 #: compiles several times faster: numba types an inlined function anew at every call site.
 INLINE_MODULES = ("evtherm.engine.lanes",)
+#: Step functions inlined at numba's level into one kernel module that otherwise calls them
+#: compiled: the one-run loop's row (one call site, typed once as the compiled row would be;
+#: its callees stay compiled functions, which LLVM inlines into it). LLVM did not inline the
+#: row, too large for its threshold: a call per step with the row's 24 arguments and 14
+#: results through memory, and reference counts of the constants' array (docs/performance.md,
+#: "Session 5").
+INLINE_INTO: dict[str, tuple[str, ...]] = {"evtherm.engine.loop": ("row_at",)}
 
 
 def _step_namespace(inline: bool = False) -> dict:
@@ -465,8 +472,32 @@ def _step_namespace(inline: bool = False) -> dict:
         jit = numba.njit(**options)
         for name in step.STEP_FUNCTIONS:
             ns[name] = jit(_clone(getattr(step, name), ns))
+        ns["two_to"] = _two_to(numba, options)
         _namespaces[key] = ns
     return ns
+
+
+def _two_to(numba, options):
+    """The compiled :func:`evtherm.engine.step.two_to`: ``2^k`` as the bits of its exponent
+    field, ``(k + 1023) << 52`` (exact for ``|k| <= 1022``, as ``math.ldexp``), in three
+    integer instructions that vectorise (numba has no scalar bit cast: an intrinsic)."""
+    from llvmlite import ir
+    from numba.core import types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def exponent_field(typingctx, k):
+        def codegen(context, builder, signature, args):
+            i64 = ir.IntType(64)
+            biased = builder.add(builder.fptosi(args[0], i64), ir.Constant(i64, 1023))
+            return builder.bitcast(builder.shl(biased, ir.Constant(i64, 52)), ir.DoubleType())
+
+        return types.float64(types.float64), codegen
+
+    def two_to(k):
+        return exponent_field(k)
+
+    return numba.njit(**options)(two_to)
 
 
 def _namespace(module, constants: dict | None = None, suffix: str = "") -> dict:
@@ -484,6 +515,9 @@ def _namespace(module, constants: dict | None = None, suffix: str = "") -> dict:
     for name, value in vars(module).items():
         if name in step.STEP_FUNCTIONS and value is getattr(step, name):
             ns[name] = steps[name]
+    for name in INLINE_INTO.get(module.__name__, ()):
+        options = {"nogil": True, "error_model": "numpy", "inline": "always"}
+        ns[name] = numba.njit(**options)(_clone(getattr(step, name), steps))
     ns["prange"] = numba.prange
     ns["literally"] = numba.literally
     ns.update(constants or {})

@@ -117,9 +117,11 @@ from .step import (
     phi,
     phi_series,
     responsive_terms,
-    row,
+    row_at,
     run_constants,
     segment_index,
+    soc_factor_segment,
+    soc_segment,
     temperature_step,
 )
 
@@ -155,8 +157,9 @@ LANES = 64
     L_TRACE_MISS, L_REGEN_LIMITED, L_CUTOFF_ROW, L_SOC_MAX, L_R_FACTOR, L_RHO, L_LIMIT,
     L_CABIN, L_ROW_CABIN, L_CAB_PHI, L_HVAC_ENERGY, L_HVAC_ELEC, L_HEAT_TO_PACK, L_HVAC_HEAT,
     L_LOOP, L_ROW_LOOP, L_LOOP_ALPHA, L_LOOP_BETA,
-) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 65) * LANES, LANES)  # fmt: skip
-N_LANE_ROWS = N_CONSTANTS + 65
+    L_RSOC_K, L_RSOC_F, L_RSOC_S, L_RSOC_LOW, L_RSOC_HIGH,
+) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 70) * LANES, LANES)  # fmt: skip
+N_LANE_ROWS = N_CONSTANTS + 70
 #: The ``cabin`` version of :func:`lanes_step`: no cabin, a cabin, a cabin with its heater loop
 #: in some lane (``hvac.heater_loop``).
 CABIN_NONE = 0
@@ -287,12 +290,23 @@ def lanes_step(
             extra = demand
             heat = 0.0
 
+        if lean:
+            soc_f = 1.0
+        else:
+            # the resistance-SOC factor at the lane's table point (step.soc_segment, reloaded by
+            # lanes_block when the SOC leaves its interval): the bits of step.soc_factor
+            soc_low = w[L_RSOC_LOW + k]
+            soc_high = w[L_RSOC_HIGH + k]
+            soc_f = soc_factor_segment(
+                w, LANES, k, soc, w[L_RSOC_K + k], w[L_RSOC_F + k], w[L_RSOC_S + k]
+            )
+
         # the row: the one step of every run
         (mode, btms_heat, btms_elec, force, current, feasible, cv_phase, voltage, tau, eta, u_oc,
-         r_factor, rho, limit) = row(
+         r_factor, rho, limit) = row_at(
             w, LANES, k, mode, temperature, soc, u_curve, w[K_I0 * LANES + k], speed, accel,
             sin_g, cos_g, wind, extra, ambient, pressure, btms, measured, use_measured,
-            not lean, resistive, not lean, heat,
+            not lean, resistive, not lean, heat, soc_f,
         )  # fmt: skip
 
         infeasible = active & (feasible ^ True)
@@ -376,13 +390,20 @@ def lanes_step(
                 w[L_HVAC_ELEC + k] = hvac_elec
                 w[L_HEAT_TO_PACK + k] = heat
                 w[L_HVAC_HEAT + k] = hvac_heat
+        # a lane whose SOC left its table segment (the voltage's, the resistance's) gets both
+        # reloaded by lanes_block before the next row
+        miss = False
         if table:
             new_pos = new_soc / 100.0 * pos_max
             interior = (new_pos > 0.0) & (new_pos < pos_max)
             in_segment = (new_pos >= pos_k) & (new_pos < pos_k + 1.0)
             miss = go_on & interior & (in_segment ^ True)
-            n_segment += 1 if miss else 0
             w[L_OCV_POS + k] = new_pos if go_on else pos
+        if not lean:
+            in_interval = (new_soc >= soc_low) & (new_soc < soc_high)
+            miss = miss | (go_on & (in_interval ^ True))
+        if table or not lean:
+            n_segment += 1 if miss else 0
             w[L_OCV_MISS + k] = 1.0 if miss else 0.0
 
         # every store of the lane
@@ -437,13 +458,21 @@ def lanes_step(
 
 
 def load_segment(w, k, ocv_all, offset, n):
-    """Lane ``k``'s table segment for its SOC (see ``table`` in :func:`lanes_step`)."""
+    """Lane ``k``'s table segments for its SOC: the voltage's (see ``table`` in
+    :func:`lanes_step`) and the resistance-SOC factor's (:func:`.step.soc_segment`)."""
     pos = w[L_SOC + k] / 100.0 * (n - 1)
     w[L_OCV_POS + k] = pos
     i = segment_index(pos, n)
     w[L_OCV_K + k] = ocv_all[offset + i]
     w[L_OCV_K1 + k] = ocv_all[offset + min(i + 1, n - 1)]
     w[L_OCV_POS_K + k] = i
+    # the resistance-SOC table's point (step.soc_segment)
+    soc_k, factor_k, slope_k, low, high = soc_segment(w, LANES, k, w[L_SOC + k])
+    w[L_RSOC_K + k] = soc_k
+    w[L_RSOC_F + k] = factor_k
+    w[L_RSOC_S + k] = slope_k
+    w[L_RSOC_LOW + k] = low
+    w[L_RSOC_HIGH + k] = high
 
 
 def lanes_block(

@@ -117,8 +117,10 @@ from .step import (
     loop_terms,
     phi,
     responsive_terms,
-    row,
+    row_at,
     run_constants,
+    soc_factor_segment,
+    soc_segment,
 )
 
 #: ``range`` in plain Python; :mod:`.compile` gives the compiled kernels ``numba.prange``.
@@ -286,6 +288,9 @@ def run(
     prev_limit = LIMIT_NONE
     cutoff_row = -1
     soc_max = -math.inf
+    # the resistance-SOC table's point of the current SOC (step.soc_segment), looked up again
+    # when the SOC leaves its interval: one point a step instead of the table's twelve
+    soc_k, factor_k, slope_k, soc_low, soc_high = soc_segment(c, 1, 0, soc)
     for j in range(n):
         g = j * grade_stride
         speed = speed_mps[j]
@@ -308,14 +313,19 @@ def run(
             hvac_heat = heater - cooler
             extra = extra + hvac_elec
             heat = heat + to_pack
+        soc_f = 1.0
+        if responsive:
+            if not (soc >= soc_low and soc < soc_high):
+                soc_k, factor_k, slope_k, soc_low, soc_high = soc_segment(c, 1, 0, soc)
+            soc_f = soc_factor_segment(c, 1, 0, soc, soc_k, factor_k, slope_k)
         # one call site (one compiled version of the row): ``general`` is a run-time flag here,
         # a branch the processor predicts; the lock-step lanes take it as a constant instead
         (mode, btms_heat, btms_elec, force, current, feasible, cv_phase, voltage, tau, eta,
-         u_oc, r_factor, rho, limit) = row(
+         u_oc, r_factor, rho, limit) = row_at(
             c, 1, 0, mode, temperature, soc, u_curve, aux_current_A[j * aux_stride], speed,
             accel_mps2[j], sin_grade[g], cos_grade[g], wind_mps[g], extra, ambient, pressure,
             btms_enable[j * btms_stride], measured, use_measured, general, True, responsive,
-            heat,
+            heat, soc_f,
         )  # fmt: skip
         if not feasible:
             if infeasible_row < 0:

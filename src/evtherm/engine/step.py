@@ -241,12 +241,12 @@ STEP_FUNCTIONS = (
     "min_of", "max_of", "phi_series", "phi", "temperature_step", "segment_index", "interp_segment",
     "interp_offset", "thermostat", "btms_terms", "traction_force", "traction_power",
     "battery_demand", "solve_current", "cv_clip", "terminal_voltage", "heat_coefficients",
-    "run_constants", "row", "advance", "distance_step",
+    "run_constants", "row", "row_at", "advance", "distance_step",
     # responses to temperature and load (issue 11)
-    "exp_small", "resistance_factor", "soc_knot", "soc_factor", "ocv_at_temperature",
-    "pressure_at_elevation", "air_density", "rolling_factor", "drive_power", "derating",
-    "charge_limit",
-    "discharge_limit", "current_at_power", "limit_current", "below_cutoff", "responsive_terms",
+    "exp_small", "two_to", "resistance_factor", "soc_knot", "soc_factor", "soc_segment",
+    "soc_factor_segment", "ocv_at_temperature", "pressure_at_elevation", "air_density",
+    "rolling_factor", "drive_power", "derating", "charge_limit", "discharge_limit",
+    "current_at_power", "limit_current", "below_cutoff", "responsive_terms",
     # the cabin and its climate control (issue 12)
     "hvac_cop", "cabin_terms", "cabin_eta", "cabin_phi", "cabin_step",
     "cabin_demand", "hvac_power", "loop_terms", "loop_phi", "loop_step",
@@ -498,10 +498,10 @@ def exp_small(x):
 
     Range reduction ``x = k*ln2 + r`` (``|r| <= ln2/2``), the Taylor series of ``exp(r)``
     through ``r^13/13!`` (truncation below ``(ln2/2)^14/14! < 5e-18`` relative) and the
-    exact scale ``2^k`` built from its binary digits with selects (powers of two multiply
-    exactly). The series by Estrin's scheme (pairs of terms combined with ``r^2, r^4, r^8``:
-    four dependent multiply-adds instead of Horner's thirteen; the Arrhenius factor lies on
-    the step's chain from one temperature to the next). Within a few ulp of ``numpy.exp``
+    exact scale ``2^k`` (:func:`two_to`; a power of two multiplies exactly). The series by
+    Estrin's scheme (pairs of terms combined with ``r^2, r^4, r^8``: four dependent
+    multiply-adds instead of Horner's thirteen; the Arrhenius factor lies on the step's chain
+    from one temperature to the next). Within a few ulp of ``numpy.exp``
     (``tests/test_engine_step.py``).
     """
     x = min_of(max_of(x, -EXP_SMALL_LIMIT), EXP_SMALL_LIMIT)
@@ -520,31 +520,17 @@ def exp_small(x):
     b1 = a2 + r2 * a3
     b2 = a4 + r2 * a5
     p = (b0 + r4 * b1) + (r4 * r4) * (b2 + r4 * a6)
-    # 2^k from the binary digits of k: powers of two, so that the product is exact and
-    # p * 2^k (k < 0: with the exact reciprocal powers) equals p / 2^-k to the bit
-    positive = k >= 0.0
-    kabs = abs(k)
-    b = kabs >= 32.0
-    scale = (4294967296.0 if positive else 2.3283064365386963e-10) if b else 1.0
-    kabs = kabs - 32.0 if b else kabs
-    b = kabs >= 16.0
-    factor = (65536.0 if positive else 1.52587890625e-05) if b else 1.0
-    scale = scale * factor
-    kabs = kabs - 16.0 if b else kabs
-    b = kabs >= 8.0
-    factor = (256.0 if positive else 0.00390625) if b else 1.0
-    scale = scale * factor
-    kabs = kabs - 8.0 if b else kabs
-    b = kabs >= 4.0
-    factor = (16.0 if positive else 0.0625) if b else 1.0
-    scale = scale * factor
-    kabs = kabs - 4.0 if b else kabs
-    b = kabs >= 2.0
-    factor = (4.0 if positive else 0.25) if b else 1.0
-    scale = scale * factor
-    kabs = kabs - 2.0 if b else kabs
-    factor = (2.0 if positive else 0.5) if kabs >= 1.0 else 1.0
-    return p * (scale * factor)
+    # p * 2^k: 2^k exact (a power of two), so the product is the one rounding of p * 2^k
+    return p * two_to(k)
+
+
+def two_to(k):
+    """``2^k`` [-] of an integer-valued float ``|k| <= 1022``, exactly (:func:`exp_small`'s
+    scale). Plain Python: ``math.ldexp``; compiled (:mod:`.compile`): the exponent field
+    ``k + 1023`` shifted into place, three integer instructions that vectorise, instead of a
+    chain of compares and selects on the binary digits of ``k`` (which lay on the step's chain
+    from one temperature to the next: docs/performance.md, "Session 5")."""
+    return math.ldexp(1.0, int(k))
 
 
 def resistance_factor(temperature_C, ea_over_rg_K, inv_reference_K):
@@ -577,6 +563,37 @@ def soc_factor(c, stride, lane, soc_pct):
     value = c[f]
     for k in range(RSOC_POINTS):
         value = soc_knot(value, soc_pct, c[x + k * stride], c[f + k * stride], c[g + k * stride])
+    return value if c[K_RSOC_ON * stride + lane] != 0.0 else 1.0
+
+
+def soc_segment(c, stride, lane, soc_pct):
+    """``(soc_k, factor_k, slope_k, low, high)``: the point of :func:`soc_factor` that decides
+    its value at ``soc_pct`` and the SOC interval ``low <= soc < high`` over which it does.
+
+    :func:`soc_factor` is the line of the last point ``k`` with ``soc >= soc_k`` (its first
+    factor when there is none); that point stays the same while ``soc_k <= soc`` and ``soc``
+    is below every later point (``high``, ``inf`` after the last point; ``low = -inf`` and
+    ``high`` the lowest point when there is none). A run keeps it and evaluates
+    :func:`soc_factor_segment` (one point instead of ``RSOC_POINTS``) until its SOC leaves the
+    interval; NaN is in none (the segment is looked up again, and gives the first factor)."""
+    x, f, g = K_RSOC_X0 * stride + lane, K_RSOC_F0 * stride + lane, K_RSOC_S0 * stride + lane
+    point = -1
+    soc_k, factor_k, slope_k, low = c[x], c[f], c[g], -math.inf
+    for k in range(RSOC_POINTS):
+        if soc_pct >= c[x + k * stride]:
+            point = k
+            soc_k, factor_k, slope_k = c[x + k * stride], c[f + k * stride], c[g + k * stride]
+            low = soc_k
+    high = math.inf
+    for k in range(point + 1, RSOC_POINTS):
+        high = min_of(high, c[x + k * stride])
+    return soc_k, factor_k, slope_k, low, high
+
+
+def soc_factor_segment(c, stride, lane, soc_pct, soc_k, factor_k, slope_k):
+    """:func:`soc_factor` at ``soc_pct`` from the point :func:`soc_segment` gave for an SOC
+    in the same interval: the same arithmetic (:func:`soc_knot`), so the same bits."""
+    value = soc_knot(c[K_RSOC_F0 * stride + lane], soc_pct, soc_k, factor_k, slope_k)
     return value if c[K_RSOC_ON * stride + lane] != 0.0 else 1.0
 
 
@@ -1042,6 +1059,23 @@ def row(
     Returns ``(mode, btms_heat_W, btms_elec_W, force_N, current_A, feasible, cv_phase,
     voltage_V, tau, eta, u_oc_V, resistance_factor, air_density, limit)``.
     """
+    soc_f = soc_factor(c, stride, lane, soc) if responsive else 1.0
+    return row_at(
+        c, stride, lane, mode, temperature, soc, u_oc, i0, speed, accel, sin_grade, cos_grade,
+        wind, extra_W, ambient, pressure, btms_enable, measured, use_measured, general,
+        resistive, responsive, heat_W, soc_f,
+    )  # fmt: skip
+
+
+def row_at(
+    c, stride, lane, mode, temperature, soc, u_oc, i0, speed, accel, sin_grade, cos_grade, wind,
+    extra_W, ambient, pressure, btms_enable, measured, use_measured, general, resistive,
+    responsive, heat_W, soc_f,
+):  # fmt: skip
+    """:func:`row` with the resistance's factor against SOC given, ``soc_f`` =
+    :func:`soc_factor` at ``soc`` (used only when ``responsive``): the one-run loop and the
+    lock-step lanes keep the table's point of their SOC (:func:`soc_segment`) and evaluate it
+    with :func:`soc_factor_segment`, which gives the same bits at one point's cost."""
     ua = c[K_UA * stride + lane]
     if general:
         mode = thermostat(
@@ -1073,9 +1107,10 @@ def row(
     r_heat = c[K_R_HEAT * stride + lane]
     if responsive:
         # R(T, SOC) = R_ref f_T(T) f_SOC(SOC): one factor, at the row's T and SOC (x*1.0 is x)
-        factor = resistance_factor(
+        arrhenius = resistance_factor(
             temperature, c[K_EA_OVER_RG * stride + lane], c[K_INV_T_REF * stride + lane]
-        ) * soc_factor(c, stride, lane, soc)
+        )
+        factor = arrhenius * soc_f
         r_batt = r_batt * factor
         r_heat = r_heat * factor
         u_oc = ocv_at_temperature(
