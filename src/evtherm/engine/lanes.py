@@ -306,7 +306,7 @@ def lanes_step(
          r_factor, rho, limit) = row_at(
             w, LANES, k, mode, temperature, soc, u_curve, w[K_I0 * LANES + k], speed, accel,
             sin_g, cos_g, wind, extra, ambient, pressure, btms, measured, use_measured,
-            not lean, resistive, not lean, heat, soc_f,
+            not lean, resistive, not lean, heat, soc_f, False,
         )  # fmt: skip
 
         infeasible = active & (feasible ^ True)

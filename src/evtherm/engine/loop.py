@@ -325,7 +325,7 @@ def run(
             c, 1, 0, mode, temperature, soc, u_curve, aux_current_A[j * aux_stride], speed,
             accel_mps2[j], sin_grade[g], cos_grade[g], wind_mps[g], extra, ambient, pressure,
             btms_enable[j * btms_stride], measured, use_measured, general, True, responsive,
-            heat, soc_f,
+            heat, soc_f, True,
         )  # fmt: skip
         if not feasible:
             if infeasible_row < 0:

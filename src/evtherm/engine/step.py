@@ -246,7 +246,7 @@ STEP_FUNCTIONS = (
     "exp_small", "two_to", "resistance_factor", "soc_knot", "soc_factor", "soc_segment",
     "soc_factor_segment", "ocv_at_temperature", "pressure_at_elevation", "air_density",
     "rolling_factor", "drive_power", "derating", "charge_limit", "discharge_limit",
-    "current_at_power", "limit_current", "below_cutoff", "responsive_terms",
+    "current_at_power", "limit_current", "within_limits", "below_cutoff", "responsive_terms",
     # the cabin and its climate control (issue 12)
     "hvac_cop", "cabin_terms", "cabin_eta", "cabin_phi", "cabin_step",
     "cabin_demand", "hvac_power", "loop_terms", "loop_phi", "loop_step",
@@ -713,6 +713,28 @@ def limit_current(current, u_oc, r_batt, charge_W, discharge_W):
     return limited, flag
 
 
+#: Relative margin of :func:`within_limits`: far above the rounding of the limits' roots.
+LIMIT_MARGIN = 1e-6
+
+
+def within_limits(current, u_oc, r_batt, charge_W, discharge_W):
+    """True when :func:`limit_current` certainly returns ``(current, LIMIT_NONE)``: the
+    terminal power ``(U_oc - R*i)*i`` lies inside both limits by ``LIMIT_MARGIN`` of them and
+    ``i`` below the power maximum ``U_oc/(2R)`` by as much (``U_oc > 0``). There ``U*i``
+    rises with ``i``, so ``i(-P_charge) < i < i(P_discharge)`` by a gap of at least
+    ``1e-6 P/U_oc``, some 1e9 times the rounding of the roots. Lets a caller that can branch
+    (the one-run loop) skip the two roots, and leaves every other case (a limit near or
+    binding, NaN) to them: the same result, to the bit."""
+    power = (u_oc - r_batt * current) * current
+    inside = 1.0 - LIMIT_MARGIN
+    return (
+        (power <= discharge_W * inside)
+        & (power >= -charge_W * inside)
+        & (2.0 * r_batt * current < u_oc * inside)
+        & (u_oc > 0.0)
+    )
+
+
 def below_cutoff(voltage, current, cutoff_V):
     """True where a discharge has reached the BMS cut-off: ``U < U_cut`` while ``i > 0``
     (``U_cut = 0``: off). Twin: :func:`evtherm.bms.below_cutoff`."""
@@ -1063,19 +1085,24 @@ def row(
     return row_at(
         c, stride, lane, mode, temperature, soc, u_oc, i0, speed, accel, sin_grade, cos_grade,
         wind, extra_W, ambient, pressure, btms_enable, measured, use_measured, general,
-        resistive, responsive, heat_W, soc_f,
+        resistive, responsive, heat_W, soc_f, False,
     )  # fmt: skip
 
 
 def row_at(
     c, stride, lane, mode, temperature, soc, u_oc, i0, speed, accel, sin_grade, cos_grade, wind,
     extra_W, ambient, pressure, btms_enable, measured, use_measured, general, resistive,
-    responsive, heat_W, soc_f,
+    responsive, heat_W, soc_f, branches,
 ):  # fmt: skip
     """:func:`row` with the resistance's factor against SOC given, ``soc_f`` =
     :func:`soc_factor` at ``soc`` (used only when ``responsive``): the one-run loop and the
     lock-step lanes keep the table's point of their SOC (:func:`soc_segment`) and evaluate it
-    with :func:`soc_factor_segment`, which gives the same bits at one point's cost."""
+    with :func:`soc_factor_segment`, which gives the same bits at one point's cost.
+
+    ``branches`` (a constant of the caller): True for a caller of one run, which may branch
+    around work whose result is known (the BMS limits' roots when the current is well inside
+    them, :func:`within_limits`); False in the lock-step lanes, whose loop must stay
+    branch-free. The results are the same either way."""
     ua = c[K_UA * stride + lane]
     if general:
         mode = thermostat(
@@ -1163,7 +1190,10 @@ def row_at(
             c[K_DISCHARGE_FLOOR * stride + lane], c[K_LIMIT_COLD * stride + lane],
             c[K_LIMIT_WARM * stride + lane], c[K_DISCHARGE_COLD * stride + lane],
         )  # fmt: skip
-        current, limit = limit_current(current, u_oc, r_batt, charge_W, discharge_W)
+        if branches and within_limits(current, u_oc, r_batt, charge_W, discharge_W):
+            limit = LIMIT_NONE  # what limit_current gives here, without its two roots
+        else:
+            current, limit = limit_current(current, u_oc, r_batt, charge_W, discharge_W)
         # a demand the BMS caps at its discharge limit is served (at the limit), not infeasible
         feasible = feasible | (limit == LIMIT_TRACE_MISS)
     else:

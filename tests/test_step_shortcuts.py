@@ -1,0 +1,131 @@
+"""The step's shortcuts give what they stand for, to the bit (evtherm.engine.step, session 5).
+
+The kernels take three shortcuts whose results must equal the long way exactly (the bit-exact
+tests of the kernels against each other rely on it): ``two_to`` (exp_small's scale, against
+Python's own powers of two), the resistance-SOC table's point kept while the SOC stays in its
+interval (``soc_segment`` / ``soc_factor_segment`` against ``soc_factor`` at every SOC of the
+interval), and ``within_limits`` (skip the BMS limits' roots only where ``limit_current``
+returns the current unlimited). Each is checked plain and compiled.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from evtherm.engine import compile as engine_compile
+from evtherm.engine import step
+from evtherm.engine.layout import LIMIT_NONE, N_CONSTANTS, pack_scalars, pack_vehicle
+from evtherm.params import load_params
+
+RNG = np.random.default_rng(2026)
+
+
+@pytest.fixture(params=["plain", "numba"])
+def term(request):
+    if request.param == "plain":
+        return lambda name: getattr(step, name)
+    return engine_compile.compiled_step
+
+
+def bits(x: float) -> int:
+    return int(np.float64(x).view(np.int64))
+
+
+def test_two_to_is_the_exact_power_of_two(term):
+    f = term("two_to")
+    for k in range(-1022, 1023):
+        assert f(float(k)) == 2.0**k, k
+    # exp_small through it: within a few ulp of numpy.exp over its range
+    e = term("exp_small")
+    x = RNG.uniform(-40.0, 40.0, 2000)
+    np.testing.assert_allclose([e(v) for v in x], np.exp(x), rtol=4e-16 * 8, atol=0)
+
+
+def _table_constants(soc, factor):
+    p = load_params("paper-table2").with_values(
+        {"battery.resistance_soc_factor": {"soc_pct": soc, "factor": factor}}
+    )
+    c = np.empty(N_CONSTANTS)
+    step.run_constants(pack_scalars(p), pack_vehicle(p), c, 1, 0)
+    return c
+
+
+def _tables():
+    yield (
+        [0.0, 9.0, 20.4, 31.8, 43.1, 54.5, 65.9, 77.2, 88.6, 100.0],
+        [1.18, 1.0, 0.984, 0.984, 0.984, 0.984, 0.968, 1.065, 1.032, 1.258],
+    )  # the default Leaf's
+    yield [50.0, 50.5], [1.3, 0.7]  # two close points
+    for _ in range(12):
+        n = int(RNG.integers(2, 13))
+        soc = np.sort(RNG.choice(np.arange(0.0, 100.5, 0.5), n, replace=False))
+        yield soc.tolist(), RNG.uniform(0.5, 2.5, n).tolist()
+
+
+def test_soc_segment_gives_soc_factor_over_its_interval(term):
+    segment, at_segment, full = term("soc_segment"), term("soc_factor_segment"), term("soc_factor")
+    for soc_pts, factors in _tables():
+        c = _table_constants(soc_pts, factors)
+        probes = [*RNG.uniform(-20.0, 120.0, 60), *soc_pts, -1e300, math.inf, math.nan]
+        probes += [math.nextafter(x, -math.inf) for x in soc_pts]
+        for soc in probes:
+            soc_k, f_k, s_k, low, high = segment(c, 1, 0, soc)
+            want = full(c, 1, 0, soc)
+            assert bits(at_segment(c, 1, 0, soc, soc_k, f_k, s_k)) == bits(want), (soc_pts, soc)
+            if not math.isfinite(soc):
+                continue  # NaN and +inf lie in no interval: the lookup is redone at each step
+            assert low <= soc < high, (soc_pts, soc, low, high)
+            # every SOC of the interval gives soc_factor's bits from the same point
+            lo = max(low, -1e3)
+            hi = min(high, 1e3)
+            inner = [lo, math.nextafter(hi, -math.inf), *RNG.uniform(lo, hi, 8)]
+            for other in inner:
+                if low <= other < high:
+                    got = at_segment(c, 1, 0, other, soc_k, f_k, s_k)
+                    assert bits(got) == bits(full(c, 1, 0, other)), (soc_pts, soc, other)
+            # and the interval is the point's own: at its upper end the lookup finds another
+            if math.isfinite(high):
+                assert segment(c, 1, 0, high)[3] > low
+
+
+def test_soc_segment_without_a_table_is_one(term):
+    segment, at_segment = term("soc_segment"), term("soc_factor_segment")
+    p = load_params("paper-table2")
+    c = np.empty(N_CONSTANTS)
+    step.run_constants(pack_scalars(p), pack_vehicle(p), c, 1, 0)
+    for soc in (-5.0, 0.0, 37.5, 100.0, 130.0, math.nan):
+        soc_k, f_k, s_k, _, _ = segment(c, 1, 0, soc)
+        assert at_segment(c, 1, 0, soc, soc_k, f_k, s_k) == 1.0
+
+
+def test_within_limits_only_where_limit_current_returns_the_current(term):
+    within, limit = term("within_limits"), term("limit_current")
+    kept = 0
+    for _ in range(6000):
+        u_oc = RNG.uniform(250.0, 420.0)
+        r = RNG.choice([0.0, RNG.uniform(0.01, 0.3)])
+        charge = RNG.choice([math.inf, 0.0, RNG.uniform(1e3, 8e4)])
+        discharge = RNG.choice([math.inf, 0.0, RNG.uniform(1e4, 1.5e5)])
+        # currents around the limits' own currents and the power maximum, and anywhere
+        peak = u_oc / (2.0 * r) if r > 0.0 else 2000.0
+        i_min = step.current_at_power(-(charge if charge < math.inf else 0.0), u_oc, r)
+        i_max = step.current_at_power(discharge if discharge < math.inf else 0.0, u_oc, r)
+        anchor = RNG.choice([i_min, i_max, peak, 0.0])
+        current = anchor * (1.0 + RNG.choice([-1.0, 1.0]) * 10.0 ** RNG.uniform(-16, -2))
+        if RNG.random() < 0.5:
+            current = RNG.uniform(-1.2 * peak, 1.2 * peak)
+        if within(current, u_oc, r, charge, discharge):
+            kept += 1
+            got, flag = limit(current, u_oc, r, charge, discharge)
+            assert bits(got) == bits(current) and flag == LIMIT_NONE, (
+                current, u_oc, r, charge, discharge,
+            )  # fmt: skip
+    assert kept > 1000  # the shortcut is taken where the current is well inside
+    # a limit that binds, a current past the power maximum, NaN: never taken
+    assert not within(200.0, 360.0, 0.1, math.inf, 200.0 * 340.0)
+    assert not within(-150.0, 360.0, 0.1, 150.0 * 370.0, math.inf)
+    assert not within(1900.0, 360.0, 0.1, math.inf, math.inf)
+    assert not within(math.nan, 360.0, 0.1, math.inf, math.inf)
