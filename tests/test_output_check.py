@@ -164,3 +164,27 @@ def test_motion_rows_equal_step_motion(interval, jit):
         assert speed.tolist() == [1.0, 2.0, 2.0] and accel.tolist() == [2.0, 0.0, 0.0]
     else:
         assert speed.tolist() == [0.0, 2.0, 2.0] and accel.tolist() == [0.0, 2.0, 0.0]
+
+
+@pytest.mark.parametrize("jit", [True, False])
+def test_flag_spans_are_the_runs_of_a_code(jit):
+    """The spans of consecutive flagged rows against itertools.groupby on random codes."""
+    from itertools import groupby
+
+    rng = np.random.default_rng(21)
+    for n in (0, 1, 2, 7, 300):
+        for p in (0.0, 0.2, 0.7, 1.0):
+            codes = np.where(rng.random(n) < p, 2.0, rng.choice([0.0, 1.0], n))
+            want, j = [], 0
+            for value, group in groupby(codes.tolist()):
+                size = len(list(group))
+                if value == 2.0:
+                    want.append((j, j + size - 1))
+                j += size
+            starts = np.full(3, -1, dtype=np.int64)
+            ends = np.full(3, -1, dtype=np.int64)
+            count = engine_compile.kernel("flag_spans", jit)(codes, 2.0, 3, starts, ends)
+            assert count == len(want)
+            shown = min(3, count)
+            got = list(zip(starts[:shown].tolist(), ends[:shown].tolist(), strict=True))
+            assert got == want[:3]

@@ -322,12 +322,15 @@ def simulate(
         # without the responses the limit row is LIMIT_NONE throughout (not written)
         _limit_warnings(
             time_s[:rows], out[L.O_LIMIT] if parts["responsive"] else None, out[L.O_SOC],
-            summary_vector, warnings, from_summary=True,
+            summary_vector, warnings, from_summary=True, compiled=_compiled(jit),
         )  # fmt: skip
     else:
         limit = np.where(frame["trace_miss"] != 0, L.LIMIT_TRACE_MISS, L.LIMIT_NONE)
         limit = np.where(frame["regen_limited"] != 0, L.LIMIT_REGEN, limit)
-        _limit_warnings(frame["time_s"], limit, frame["soc_pct"], summary_vector, warnings)
+        _limit_warnings(
+            frame["time_s"], limit, frame["soc_pct"], summary_vector, warnings,
+            compiled=_compiled(jit),
+        )  # fmt: skip
     if infeasible_row >= 0:
         action = (
             "the run stops there"
@@ -541,27 +544,33 @@ def _flagged_time_s(t: np.ndarray, flags: np.ndarray) -> float:
     return float(np.sum(np.diff(t)[flags[:-1]]))
 
 
-def _spans(t: np.ndarray, flags: np.ndarray, limit: int = 3) -> str:
-    """``"t = a-b s, c-d s, ..."``: the first ``limit`` time spans of consecutive flagged rows."""
-    idx = np.flatnonzero(flags)
-    gap = np.diff(idx) > 1
-    # np.concatenate, not np.r_: the index trick costs tens of microseconds a call
-    starts = idx[np.concatenate((_TRUE, gap))]
-    ends = idx[np.concatenate((gap, _TRUE))]
+def _spans(t: np.ndarray, codes: np.ndarray, code: int, compiled: bool, limit: int = 3):
+    """``(count, "t = a-b s, c-d s, ...")``: how many spans of consecutive rows flagged
+    ``code`` there are in ``codes`` (the loop's limit row), and the first ``limit`` of them as
+    times (:func:`evtherm.engine.arrays.flag_spans`; count 0, no text, when none)."""
+    starts = np.empty(limit, dtype=np.int64)
+    ends = np.empty(limit, dtype=np.int64)
+    count = engine_compile.kernel("flag_spans", compiled)(codes, float(code), limit, starts, ends)
+    if count == 0:
+        return 0, ""
+    shown = min(count, limit)
     # Python floats: formatting a NumPy scalar costs several microseconds
-    first = t[starts[:limit]].tolist()
-    last = t[ends[:limit]].tolist()
-    shown = [f"{a:.0f}-{b:.0f} s" for a, b in zip(first, last, strict=True)]
-    more = f" and {starts.size - limit} more" if starts.size > limit else ""
-    return "t = " + ", ".join(shown) + more
+    first = t[starts[:shown]].tolist()
+    last = t[ends[:shown]].tolist()
+    text = ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in zip(first, last, strict=True))
+    more = f" and {count - limit} more" if count > limit else ""
+    return count, "t = " + text + more
 
 
-def _limit_warnings(t, limit, soc, sv, warnings: list[str], from_summary: bool = False) -> None:
+def _limit_warnings(
+    t, limit, soc, sv, warnings: list[str], from_summary: bool = False, compiled: bool = False
+) -> None:
     """Say where the BMS limits acted and where the SOC left 0-100 %: never silently.
 
     ``limit`` is the loop's limit output per row (``LIMIT_*``), ``soc`` its SOC [%]. With
     ``from_summary`` the flagged seconds are the loop's own sums (``S_TRACE_MISS_S``,
-    ``S_REGEN_LIMITED_S``: the same sums over the same rows), else they are summed here."""
+    ``S_REGEN_LIMITED_S``: the same sums over the same rows), else they are summed here.
+    ``compiled``: the spans are found by the compiled pass."""
     t = np.asarray(t)
     if limit is None:  # a run without the responses: no limit acted
         flagged = False
@@ -569,25 +578,33 @@ def _limit_warnings(t, limit, soc, sv, warnings: list[str], from_summary: bool =
         # no flagged row held for any time: only the last row (held over nothing) may be one
         flagged = bool(limit.size) and limit[-1] > L.LIMIT_NONE
     else:
-        limit = np.asarray(limit)
+        limit = np.ascontiguousarray(limit, dtype=float)
         flagged = bool(limit.size) and limit.max() > L.LIMIT_NONE
     if flagged:
-        miss = limit == L.LIMIT_TRACE_MISS
-        if miss.any():
-            seconds = sv[L.S_TRACE_MISS_S] if from_summary else _flagged_time_s(t, miss)
+        count, spans = _spans(t, limit, L.LIMIT_TRACE_MISS, compiled)
+        if count:
+            seconds = (
+                sv[L.S_TRACE_MISS_S]
+                if from_summary
+                else _flagged_time_s(t, limit == L.LIMIT_TRACE_MISS)
+            )
             warnings.append(
                 f"the car cannot follow the speed trace: the power demand exceeds the BMS "
                 f"discharge limit (battery.discharge_power_limit_W, derated by SOC and "
-                f"temperature) for {seconds:.0f} s ({_spans(t, miss)}); the "
+                f"temperature) for {seconds:.0f} s ({spans}); the "
                 "trace is kept as given and the pack delivers only the limit there"
             )
-        regen = limit == L.LIMIT_REGEN
-        if regen.any():
-            seconds = sv[L.S_REGEN_LIMITED_S] if from_summary else _flagged_time_s(t, regen)
+        count, spans = _spans(t, limit, L.LIMIT_REGEN, compiled)
+        if count:
+            seconds = (
+                sv[L.S_REGEN_LIMITED_S]
+                if from_summary
+                else _flagged_time_s(t, limit == L.LIMIT_REGEN)
+            )
             warnings.append(
                 f"regeneration limited by the BMS charge limit (battery.charge_power_limit_W, "
                 f"tapered to 0 at full and derated cold) for "
-                f"{seconds:.0f} s ({_spans(t, regen)}); the "
+                f"{seconds:.0f} s ({spans}); the "
                 "friction brakes take the rest"
             )
     if sv[L.S_SOC_MAX] > 100.0:

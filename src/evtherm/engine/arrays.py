@@ -9,6 +9,9 @@
   largest entry. The kernel is compiled with reassociation allowed (any order of the sum is
   such a bound), so the pass is vectorised.
 
+- :func:`flag_spans`: the spans of consecutive rows a run flagged (a BMS limit), for its
+  warnings.
+
 ``*_numpy`` are the same with NumPy, for a process that runs without the compiled kernels.
 """
 
@@ -60,3 +63,38 @@ def magnitude(out, rows, n):
 def magnitude_numpy(out, rows, n):
     """:func:`magnitude` with NumPy (a plain-Python process: no loop over the entries)."""
     return float(np.abs(out[rows, :n]).sum()) if len(rows) else 0.0
+
+
+def flag_spans(codes, code, limit, starts, ends):
+    """The spans of consecutive rows with ``codes[j] == code``: the first ``limit`` of them as
+    row indices into ``starts`` and ``ends`` (inclusive); returns how many spans there are."""
+    count = 0
+    inside = False
+    for j in range(codes.size):
+        if codes[j] == code:
+            if not inside:
+                if count < limit:
+                    starts[count] = j
+                count += 1
+                inside = True
+        elif inside:
+            if count <= limit:
+                ends[count - 1] = j - 1
+            inside = False
+    if inside and count <= limit:
+        ends[count - 1] = codes.size - 1
+    return count
+
+
+def flag_spans_numpy(codes, code, limit, starts, ends):
+    """:func:`flag_spans` with NumPy."""
+    idx = np.flatnonzero(np.asarray(codes) == code)
+    if idx.size == 0:
+        return 0
+    gap = np.diff(idx) > 1
+    first = idx[np.concatenate(([True], gap))]
+    last = idx[np.concatenate((gap, [True]))]
+    shown = min(limit, first.size)
+    starts[:shown] = first[:shown]
+    ends[:shown] = last[:shown]
+    return int(first.size)

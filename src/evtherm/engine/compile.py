@@ -44,10 +44,15 @@ REGISTRY: dict[str, tuple[str, str, bool]] = {
     # loop, the bound its outputs are checked by after it
     "motion": ("evtherm.engine.arrays", "motion_rows", False),
     "magnitude": ("evtherm.engine.arrays", "magnitude", False),
+    "flag_spans": ("evtherm.engine.arrays", "flag_spans", False),
 }
 #: Kernels whose plain version is another function of their module (a NumPy one: a Python
 #: loop over every entry would cost more than it saves).
-PLAIN: dict[str, str] = {"motion": "motion_rows_numpy", "magnitude": "magnitude_numpy"}
+PLAIN: dict[str, str] = {
+    "motion": "motion_rows_numpy",
+    "magnitude": "magnitude_numpy",
+    "flag_spans": "flag_spans_numpy",
+}
 #: fastmath flags of a kernel (none for the physics: its arithmetic is IEEE, bit for bit).
 FASTMATH: dict[str, set[str]] = {"magnitude": {"reassoc"}}
 #: The functions of a kernel module that its kernels call (compiled with them, not inlined).
@@ -68,6 +73,7 @@ PURPOSE = {
     "identify_temperature": "identification",
     "motion": "simulation",
     "magnitude": "simulation",
+    "flag_spans": "simulation",
 }
 #: A first call longer than this [s] prints one line on a terminal.
 NOTICE_AFTER_S = 1.0
