@@ -295,7 +295,10 @@ def simulate(
     written = _written_rows(params, parts, heat_stride != 0)
     if _sound(out, written, ambient, summary_vector, params, jit):
         frame = None
-        if summary_vector[L.S_SOC_MAX] > 100.0 + 1e-9 or out[L.O_SOC].min() < -1e-9:
+        # an SOC below 0 is below the floor (in [0, 100]), which the loop notes (S_BELOW_ROW)
+        if summary_vector[L.S_SOC_MAX] > 100.0 + 1e-9 or (
+            summary_vector[L.S_BELOW_ROW] >= 0 and out[L.O_SOC].min() < -1e-9
+        ):
             guards.soc_warnings(
                 out[L.O_SOC], time_s[:rows], warnings, stopped_at_floor=status_name == "soc-floor"
             )
@@ -658,42 +661,42 @@ def summarise(sv, time_s, params: Params, cycle: Cycle, status: str, warnings: l
     :mod:`evtherm.engine.layout`: first and last values, extremes, sums, the first row at or
     below the SOC floor and the row before it), not from the time series.
     """
+    # sv holds Python floats (the loop's vector as a list): one dict, no conversions
     rows = int(sv[L.S_ROWS])
-    t0 = float(sv[L.S_TIME_FIRST])
-    duration = float(sv[L.S_TIME_LAST]) - t0
-    distance = float(sv[L.S_DISTANCE_KM])
-    energy_kWh = float(sv[L.S_ENERGY_WH]) / 1000.0
-    soc0 = float(sv[L.S_SOC_FIRST])
+    duration = sv[L.S_TIME_LAST] - sv[L.S_TIME_FIRST]
+    distance = sv[L.S_DISTANCE_KM]
+    energy_kWh = sv[L.S_ENERGY_WH] / 1000.0
+    soc0 = sv[L.S_SOC_FIRST]
     floor = params.battery.soc_floor_pct
+    cabin_last = sv[L.S_CABIN_LAST]
     summary: dict[str, Any] = {
         "duration_s": duration,
         "distance_km": distance,
-        "charge_Ah": float(sv[L.S_CHARGE_AH]),
+        "charge_Ah": sv[L.S_CHARGE_AH],
         "energy_kWh": energy_kWh,
         "consumption_Wh_per_km": energy_kWh * 1000.0 / distance if distance > 0 else None,
         "soc_initial_pct": soc0,
-        "soc_final_pct": float(sv[L.S_SOC_LAST]),
-        "temperature_initial_C": float(sv[L.S_TEMP_FIRST]),
-        "temperature_final_C": float(sv[L.S_TEMP_LAST]),
-        "temperature_max_C": float(sv[L.S_TEMP_MAX]),
-        "temperature_min_C": float(sv[L.S_TEMP_MIN]),
+        "soc_final_pct": sv[L.S_SOC_LAST],
+        "temperature_initial_C": sv[L.S_TEMP_FIRST],
+        "temperature_final_C": sv[L.S_TEMP_LAST],
+        "temperature_max_C": sv[L.S_TEMP_MAX],
+        "temperature_min_C": sv[L.S_TEMP_MIN],
         "warnings": warnings,
+        **_range(sv, floor, duration, distance, status),
+        "status": status,
+        "soc_floor_pct": floor,
+        "average_speed_kmh": distance / duration * 3600.0 if duration > 0 else 0.0,
+        "current_max_A": sv[L.S_CURRENT_MAX],
+        "current_min_A": sv[L.S_CURRENT_MIN],
+        "current_rms_A": math.sqrt(sv[L.S_CURRENT_SQ_SUM] / rows),
+        "btms_energy_kWh": sv[L.S_BTMS_ENERGY_J] / 3.6e6,
+        "hvac_energy_kWh": sv[L.S_HVAC_ENERGY_J] / 3.6e6,
+        "cabin_final_C": cabin_last if math.isfinite(cabin_last) else None,
+        "trace_miss_s": sv[L.S_TRACE_MISS_S],
+        "regen_limited_s": sv[L.S_REGEN_LIMITED_S],
+        "preset": params.name,
+        "cycle": cycle.name,
     }
-    summary.update(_range(sv, floor, duration, distance, status))
-    summary["status"] = status
-    summary["soc_floor_pct"] = floor
-    summary["average_speed_kmh"] = distance / duration * 3600.0 if duration > 0 else 0.0
-    summary["current_max_A"] = float(sv[L.S_CURRENT_MAX])
-    summary["current_min_A"] = float(sv[L.S_CURRENT_MIN])
-    summary["current_rms_A"] = math.sqrt(sv[L.S_CURRENT_SQ_SUM] / rows)
-    summary["btms_energy_kWh"] = float(sv[L.S_BTMS_ENERGY_J]) / 3.6e6
-    summary["hvac_energy_kWh"] = float(sv[L.S_HVAC_ENERGY_J]) / 3.6e6
-    cabin_last = float(sv[L.S_CABIN_LAST])
-    summary["cabin_final_C"] = cabin_last if math.isfinite(cabin_last) else None
-    summary["trace_miss_s"] = float(sv[L.S_TRACE_MISS_S])
-    summary["regen_limited_s"] = float(sv[L.S_REGEN_LIMITED_S])
-    summary["preset"] = params.name
-    summary["cycle"] = cycle.name
     if status == "voltage-cutoff":
         warnings.append(
             f"terminal voltage under load fell below the cut-off "
