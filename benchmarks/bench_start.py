@@ -59,7 +59,8 @@ FIRST_BATCH_COMPILED = """
 from evtherm import simulate_batch
 simulate_batch(["udds"], ["nissan-leaf-2013"] * 64, jit=True).summary
 """
-# more than batch.AUTO_LOOP_MAX_STEPS vehicle-steps: compiles the lock-step kernel
+# 1024 runs (1.4 M vehicle-steps): run after run on the cores (below
+# batch.AUTO_LOOP_MAX_STEPS, session 5; it compiled the lock-step kernel before)
 FIRST_LARGE_BATCH = """
 from evtherm import simulate_batch
 simulate_batch(["udds"], ["nissan-leaf-2013"] * 1024, jit=True).summary
@@ -184,9 +185,8 @@ def main() -> int:
         [PYTHON, "-c", FIRST_BATCH_COMPILED], fresh_repeats, fresh_cache=True, warmup=0
     )
     line("  simulate_batch(64 runs, jit=True) (run after run)", wall, cpu, base)
-    # one process: the lock-step kernel's compile takes tens of seconds of CPU
     wall, cpu = medians([PYTHON, "-c", FIRST_LARGE_BATCH], 1, fresh_cache=True, warmup=0)
-    line("  simulate_batch(1024 runs, jit=True) (lock-step)", wall, cpu, base, "(1 process)")
+    line("  simulate_batch(1024 runs, jit=True) (run after run)", wall, cpu, base, "(1 process)")
     if not smoke:
         wall, notice = compile_notice(FIRST_LARGE_BATCH)
         shown = notice.splitlines()[0] if notice else "(nothing printed)"

@@ -139,3 +139,25 @@ def test_a_small_batch_without_its_compiled_kernel_runs_run_after_run(monkeypatc
     for (p, d), row in loop.summary.iterrows():
         one = simulate(drives[d], params[p], jit=True)
         assert row["energy_kWh"] == pytest.approx(one.summary["energy_kWh"], rel=1e-12)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_run_after_run_on_threads_is_the_per_run_kernel(threads):
+    """``layout="loop"`` on several threads (each takes every ``threads``-th run): every
+    summary entry and history equal to the per-run kernel's, bit for bit, with runs that stop
+    early (a pack that starts near its floor) among them."""
+    params = [
+        load_params("nissan-leaf-2013"),
+        load_params("nissan-leaf-2013").with_values({"battery.soc_initial_pct": 3.0}),
+        load_params("paper-table2"),
+        load_params("nissan-leaf-2013").with_values({"thermal.conductance_W_K": 30.0}),
+        load_params("paper-table2").with_values({"vehicle.mass_kg": 1900.0}),
+    ]
+    flat = Cycle(np.arange(0.0, 300.0), np.full(300, 20.0), name="flat")
+    packed, drives = pack_params(params), pack_drives([wave(), flat])
+    reference = _run(packed, drives, layout="runs", jit=True, outputs="full")
+    loop = _run(packed, drives, layout="loop", jit=True, outputs="full", threads=threads)
+    assert (reference.rows < reference.rows.max()).any()  # some runs did stop early
+    np.testing.assert_array_equal(loop.raw_summary, reference.raw_summary)
+    for name, values in reference.histories.items():
+        np.testing.assert_array_equal(loop.histories[name], values, err_msg=name)

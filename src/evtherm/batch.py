@@ -506,10 +506,43 @@ def _per_param(name: str, value, n: int) -> np.ndarray:
 AUTO_LANES_MIN_RUNS = 16
 #: ``layout="auto"``: a batch of at most this many vehicle-steps whose batch kernel is neither
 #: compiled nor in the disk cache runs run after run through the one-run kernel (``"loop"``,
-#: one thread; the kernel :func:`evtherm.simulate` uses, whose compile costs a few seconds of
-#: CPU against 40-80 s for the batch kernels), instead of compiling the batch kernel for it: at
-#: about 10 M vehicle-steps/s a million take 0.1 s. A larger batch compiles its kernel.
-AUTO_LOOP_MAX_STEPS = 1_000_000
+#: on every core: the kernel releases the GIL), whose compile costs a few seconds of CPU
+#: against 26-40 s for the lock-step kernel. Run after run goes at about a quarter of the
+#: lock-step rate (measured on 1024 UDDS runs of the default preset, same process: 6 against
+#: 21 M vehicle-steps/s on a loaded machine), so compiling pays for itself within one batch
+#: only past about 250 M vehicle-steps; below this bound a first batch (a new user's, a sweep's
+#: first chunk) takes seconds instead of half a minute. A larger batch compiles its kernel,
+#: which the disk cache then keeps for every later batch.
+AUTO_LOOP_MAX_STEPS = 100_000_000
+
+
+def _loop_threads(threads: int | None, n_runs: int) -> int:
+    """Threads for the run-after-run layout: ``threads``, else numba's (the cores), at most one
+    a run."""
+    if threads is None:
+        import numba
+
+        threads = numba.get_num_threads()
+    return max(1, min(int(threads), n_runs))
+
+
+def _run_after_run(one_run, n_runs: int, arrays: tuple, threads: int) -> None:
+    """Runs ``0 .. n_runs-1`` through ``one_run(r, *arrays)`` (the one-run kernel of a batch),
+    on ``threads`` threads: the compiled kernel releases the GIL, and each run writes only its
+    own summary row and history block, so threads take every ``threads``-th run."""
+    if threads <= 1:
+        for r in range(n_runs):
+            one_run(r, *arrays)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    def share(first: int) -> None:
+        for r in range(first, n_runs, threads):
+            one_run(r, *arrays)
+
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        for done in [pool.submit(share, k) for k in range(threads)]:
+            done.result()  # a kernel's exception raised here
 
 
 def lane_blocks(run_drive: np.ndarray, n_drives: int) -> tuple[np.ndarray, np.ndarray]:
@@ -657,8 +690,7 @@ def _run(
             kernel(*args)
     elif layout == "loop":
         one_run = engine_compile.kernel("batch_run", jit, version=loop_version)
-        for r in range(n_runs):
-            one_run(r, *arrays)
+        _run_after_run(one_run, n_runs, arrays, _loop_threads(threads, n_runs) if jit else 1)
     elif layout == "runs":
         runs = engine_compile.kernel("runs", jit, version=loop_version)
         if plain_auto:
