@@ -6,12 +6,12 @@ parallel (``numba.prange``), the runs of a block advanced in lock-step by a bran
 that LLVM vectorises across runs. It repeats the step of :func:`evtherm.simulation` (the one loop
 of :mod:`evtherm.engine.loop`) operation for operation and gives the same numbers to the last bit as
 :func:`evtherm.engine.loop.runs_kernel` (one loop per run, ``layout="runs"`` in :func:`_run`). There
-is no Python code per step or per run, except for a small batch whose batch kernel is not
-compiled yet (``layout="loop"``, :data:`AUTO_LOOP_MAX_STEPS`): its runs go one after the other
-through the one-run kernel from Python, rather than compiling a batch kernel for it. Summaries
-are accumulated
-inside the loop, so a summary-only batch needs O(N x M) memory beyond the drives; full histories
-(O(N x M x steps)) are kept only with ``outputs="full"``.
+is no Python code per step or per run, except while the batch kernel is not compiled yet and the
+process has run little (``layout="loop"``, :data:`AUTO_LOOP_MAX_STEPS`): the runs then go one
+after the other through the one-run kernel from Python, on every core, rather than compiling a
+batch kernel for them. Summaries are accumulated inside the loop, so a summary-only batch needs
+O(N x M) memory beyond the drives; full histories (O(N x M x steps)) are kept only with
+``outputs="full"``.
 
 Helpers on top: :func:`monte_carlo` (uncertain parameters drawn from distributions),
 :func:`ambient_sweep` (one parameter set at many ambient temperatures) and :func:`run_arrays`
@@ -504,16 +504,20 @@ def _per_param(name: str, value, n: int) -> np.ndarray:
 #: contiguously, the lanes scatter them (23 against 15-17 M vehicle-steps/s; measured:
 #: benchmarks/bench_batch.py, docs/performance.md).
 AUTO_LANES_MIN_RUNS = 16
-#: ``layout="auto"``: a batch of at most this many vehicle-steps whose batch kernel is neither
-#: compiled nor in the disk cache runs run after run through the one-run kernel (``"loop"``,
-#: on every core: the kernel releases the GIL), whose compile costs a few seconds of CPU
-#: against 26-40 s for the lock-step kernel. Run after run goes at about a quarter of the
-#: lock-step rate (measured on 1024 UDDS runs of the default preset, same process: 6 against
-#: 21 M vehicle-steps/s on a loaded machine), so compiling pays for itself within one batch
-#: only past about 250 M vehicle-steps; below this bound a first batch (a new user's, a sweep's
-#: first chunk) takes seconds instead of half a minute. A larger batch compiles its kernel,
-#: which the disk cache then keeps for every later batch.
-AUTO_LOOP_MAX_STEPS = 100_000_000
+#: ``layout="auto"``: while a process has run at most this many vehicle-steps in all run after
+#: run (this batch's included), a batch whose batch kernel is neither compiled nor in the disk
+#: cache runs run after run through the one-run kernel (``"loop"``, on every core: the kernel
+#: releases the GIL), whose compile costs a few seconds of CPU against 26-40 s for the
+#: lock-step kernel. Run after run goes at about a quarter of the lock-step rate (1024 UDDS
+#: runs of the default preset, same process: 6 against 21 M vehicle-steps/s on a loaded
+#: machine), so a compile pays for itself within one batch past about 250 M vehicle-steps:
+#: a first batch (a new user's, a sweep's first chunks) takes seconds instead of half a minute,
+#: and a process that keeps running batches (a sweep's worker) compiles the lock-step kernel
+#: once its run-after-run work reaches this bound, which the disk cache then keeps for every
+#: later process.
+AUTO_LOOP_MAX_STEPS = 50_000_000
+#: Vehicle-steps this process has run run after run under ``layout="auto"``.
+_auto_loop = {"steps": 0}
 
 
 def _loop_threads(threads: int | None, n_runs: int) -> int:
@@ -680,11 +684,13 @@ def _run(
             calls.append((kernel, (block_runs[chosen], block_drive[chosen], *arrays)))
     elif layout == "runs":
         calls.append((engine_compile.kernel("runs", jit, version=loop_version), arrays))
+    steps = n_runs * max_steps
     if (
-        auto and jit and n_runs * max_steps <= AUTO_LOOP_MAX_STEPS
+        auto and jit and _auto_loop["steps"] + steps <= AUTO_LOOP_MAX_STEPS
         and not all(engine_compile.available(k, a) for k, a in calls)
     ):  # fmt: skip
         layout = "loop"
+        _auto_loop["steps"] += steps
     if layout == "lanes":
         for kernel, args in calls:
             kernel(*args)
