@@ -188,3 +188,31 @@ def test_flag_spans_are_the_runs_of_a_code(jit):
             shown = min(3, count)
             got = list(zip(starts[:shown].tolist(), ends[:shown].tolist(), strict=True))
             assert got == want[:3]
+
+
+@pytest.mark.parametrize("jit", [True, False])
+def test_limit_warnings_from_the_loops_sums_equal_those_from_the_rows(jit):
+    """The warnings simulate() builds from the loop's sums (S_TRACE_MISS_S, S_REGEN_LIMITED_S)
+    are those built from the limit rows alone, a code flagged only on the last row included."""
+    rng = np.random.default_rng(8)
+    for n in (1, 2, 5, 400):
+        for last in (None, L.LIMIT_TRACE_MISS, L.LIMIT_REGEN):
+            t = np.cumsum(rng.uniform(0.5, 2.0, n))
+            codes = rng.choice(
+                [L.LIMIT_NONE, L.LIMIT_TRACE_MISS, L.LIMIT_REGEN], n, p=[0.8, 0.1, 0.1]
+            )
+            codes = codes.astype(float)
+            if last is not None:
+                codes[:-1] = L.LIMIT_NONE
+                codes[-1] = last
+            sv = [0.0] * L.N_SUMMARY
+            held = np.diff(t)  # row j acts until row j + 1
+            sv[L.S_TRACE_MISS_S] = float(held[codes[:-1] == L.LIMIT_TRACE_MISS].sum())
+            sv[L.S_REGEN_LIMITED_S] = float(held[codes[:-1] == L.LIMIT_REGEN].sum())
+            soc = np.full(n, 50.0)
+            a, b = [], []
+            simulation._limit_warnings(t, codes, soc, sv, a, from_summary=True, compiled=jit)
+            simulation._limit_warnings(t, codes.astype(np.int64), soc, sv, b, compiled=jit)
+            assert a == b, (n, last)
+            if last is not None:
+                assert len(a) == 1

@@ -576,40 +576,40 @@ def _limit_warnings(
     ``compiled``: the spans are found by the compiled pass."""
     t = np.asarray(t)
     if limit is None:  # a run without the responses: no limit acted
-        flagged = False
-    elif from_summary and sv[L.S_TRACE_MISS_S] == 0.0 and sv[L.S_REGEN_LIMITED_S] == 0.0:
-        # no flagged row held for any time: only the last row (held over nothing) may be one
-        flagged = bool(limit.size) and limit[-1] > L.LIMIT_NONE
+        miss_any = regen_any = False
+    elif from_summary:
+        # the loop's sums hold time over every flagged row but the last (held over nothing;
+        # times increase strictly): a code is there when its sum is, or on the last row
+        last = limit[-1] if limit.size else L.LIMIT_NONE
+        miss_any = sv[L.S_TRACE_MISS_S] > 0.0 or last == L.LIMIT_TRACE_MISS
+        regen_any = sv[L.S_REGEN_LIMITED_S] > 0.0 or last == L.LIMIT_REGEN
     else:
         limit = np.ascontiguousarray(limit, dtype=float)
-        flagged = bool(limit.size) and limit.max() > L.LIMIT_NONE
-    if flagged:
-        count, spans = _spans(t, limit, L.LIMIT_TRACE_MISS, compiled)
-        if count:
-            seconds = (
-                sv[L.S_TRACE_MISS_S]
-                if from_summary
-                else _flagged_time_s(t, limit == L.LIMIT_TRACE_MISS)
-            )
-            warnings.append(
-                f"the car cannot follow the speed trace: the power demand exceeds the BMS "
-                f"discharge limit (battery.discharge_power_limit_W, derated by SOC and "
-                f"temperature) for {seconds:.0f} s ({spans}); the "
-                "trace is kept as given and the pack delivers only the limit there"
-            )
-        count, spans = _spans(t, limit, L.LIMIT_REGEN, compiled)
-        if count:
-            seconds = (
-                sv[L.S_REGEN_LIMITED_S]
-                if from_summary
-                else _flagged_time_s(t, limit == L.LIMIT_REGEN)
-            )
-            warnings.append(
-                f"regeneration limited by the BMS charge limit (battery.charge_power_limit_W, "
-                f"tapered to 0 at full and derated cold) for "
-                f"{seconds:.0f} s ({spans}); the "
-                "friction brakes take the rest"
-            )
+        miss_any = regen_any = bool(limit.size) and limit.max() > L.LIMIT_NONE
+    count, spans = _spans(t, limit, L.LIMIT_TRACE_MISS, compiled) if miss_any else (0, "")
+    if count:
+        seconds = (
+            sv[L.S_TRACE_MISS_S]
+            if from_summary
+            else _flagged_time_s(t, limit == L.LIMIT_TRACE_MISS)
+        )
+        warnings.append(
+            f"the car cannot follow the speed trace: the power demand exceeds the BMS "
+            f"discharge limit (battery.discharge_power_limit_W, derated by SOC and "
+            f"temperature) for {seconds:.0f} s ({spans}); the "
+            "trace is kept as given and the pack delivers only the limit there"
+        )
+    count, spans = _spans(t, limit, L.LIMIT_REGEN, compiled) if regen_any else (0, "")
+    if count:
+        seconds = (
+            sv[L.S_REGEN_LIMITED_S] if from_summary else _flagged_time_s(t, limit == L.LIMIT_REGEN)
+        )
+        warnings.append(
+            f"regeneration limited by the BMS charge limit (battery.charge_power_limit_W, "
+            f"tapered to 0 at full and derated cold) for "
+            f"{seconds:.0f} s ({spans}); the "
+            "friction brakes take the rest"
+        )
     if sv[L.S_SOC_MAX] > 100.0:
         soc = np.asarray(soc)
         above = np.flatnonzero(soc > 100.0)
