@@ -164,3 +164,55 @@ def test_motion_rows_equal_step_motion(interval, jit):
         assert speed.tolist() == [1.0, 2.0, 2.0] and accel.tolist() == [2.0, 0.0, 0.0]
     else:
         assert speed.tolist() == [0.0, 2.0, 2.0] and accel.tolist() == [0.0, 2.0, 0.0]
+
+
+@pytest.mark.parametrize("jit", [True, False])
+def test_flag_spans_are_the_runs_of_a_code(jit):
+    """The spans of consecutive flagged rows against itertools.groupby on random codes."""
+    from itertools import groupby
+
+    rng = np.random.default_rng(21)
+    for n in (0, 1, 2, 7, 300):
+        for p in (0.0, 0.2, 0.7, 1.0):
+            codes = np.where(rng.random(n) < p, 2.0, rng.choice([0.0, 1.0], n))
+            want, j = [], 0
+            for value, group in groupby(codes.tolist()):
+                size = len(list(group))
+                if value == 2.0:
+                    want.append((j, j + size - 1))
+                j += size
+            starts = np.full(3, -1, dtype=np.int64)
+            ends = np.full(3, -1, dtype=np.int64)
+            count = engine_compile.kernel("flag_spans", jit)(codes, 2.0, 3, starts, ends)
+            assert count == len(want)
+            shown = min(3, count)
+            got = list(zip(starts[:shown].tolist(), ends[:shown].tolist(), strict=True))
+            assert got == want[:3]
+
+
+@pytest.mark.parametrize("jit", [True, False])
+def test_limit_warnings_from_the_loops_sums_equal_those_from_the_rows(jit):
+    """The warnings simulate() builds from the loop's sums (S_TRACE_MISS_S, S_REGEN_LIMITED_S)
+    are those built from the limit rows alone, a code flagged only on the last row included."""
+    rng = np.random.default_rng(8)
+    for n in (1, 2, 5, 400):
+        for last in (None, L.LIMIT_TRACE_MISS, L.LIMIT_REGEN):
+            t = np.cumsum(rng.uniform(0.5, 2.0, n))
+            codes = rng.choice(
+                [L.LIMIT_NONE, L.LIMIT_TRACE_MISS, L.LIMIT_REGEN], n, p=[0.8, 0.1, 0.1]
+            )
+            codes = codes.astype(float)
+            if last is not None:
+                codes[:-1] = L.LIMIT_NONE
+                codes[-1] = last
+            sv = [0.0] * L.N_SUMMARY
+            held = np.diff(t)  # row j acts until row j + 1
+            sv[L.S_TRACE_MISS_S] = float(held[codes[:-1] == L.LIMIT_TRACE_MISS].sum())
+            sv[L.S_REGEN_LIMITED_S] = float(held[codes[:-1] == L.LIMIT_REGEN].sum())
+            soc = np.full(n, 50.0)
+            a, b = [], []
+            simulation._limit_warnings(t, codes, soc, sv, a, from_summary=True, compiled=jit)
+            simulation._limit_warnings(t, codes.astype(np.int64), soc, sv, b, compiled=jit)
+            assert a == b, (n, last)
+            if last is not None:
+                assert len(a) == 1

@@ -295,7 +295,10 @@ def simulate(
     written = _written_rows(params, parts, heat_stride != 0)
     if _sound(out, written, ambient, summary_vector, params, jit):
         frame = None
-        if summary_vector[L.S_SOC_MAX] > 100.0 + 1e-9 or out[L.O_SOC].min() < -1e-9:
+        # an SOC below 0 is below the floor (in [0, 100]), which the loop notes (S_BELOW_ROW)
+        if summary_vector[L.S_SOC_MAX] > 100.0 + 1e-9 or (
+            summary_vector[L.S_BELOW_ROW] >= 0 and out[L.O_SOC].min() < -1e-9
+        ):
             guards.soc_warnings(
                 out[L.O_SOC], time_s[:rows], warnings, stopped_at_floor=status_name == "soc-floor"
             )
@@ -322,12 +325,15 @@ def simulate(
         # without the responses the limit row is LIMIT_NONE throughout (not written)
         _limit_warnings(
             time_s[:rows], out[L.O_LIMIT] if parts["responsive"] else None, out[L.O_SOC],
-            summary_vector, warnings, from_summary=True,
+            summary_vector, warnings, from_summary=True, compiled=_compiled(jit),
         )  # fmt: skip
     else:
         limit = np.where(frame["trace_miss"] != 0, L.LIMIT_TRACE_MISS, L.LIMIT_NONE)
         limit = np.where(frame["regen_limited"] != 0, L.LIMIT_REGEN, limit)
-        _limit_warnings(frame["time_s"], limit, frame["soc_pct"], summary_vector, warnings)
+        _limit_warnings(
+            frame["time_s"], limit, frame["soc_pct"], summary_vector, warnings,
+            compiled=_compiled(jit),
+        )  # fmt: skip
     if infeasible_row >= 0:
         action = (
             "the run stops there"
@@ -541,55 +547,69 @@ def _flagged_time_s(t: np.ndarray, flags: np.ndarray) -> float:
     return float(np.sum(np.diff(t)[flags[:-1]]))
 
 
-def _spans(t: np.ndarray, flags: np.ndarray, limit: int = 3) -> str:
-    """``"t = a-b s, c-d s, ..."``: the first ``limit`` time spans of consecutive flagged rows."""
-    idx = np.flatnonzero(flags)
-    gap = np.diff(idx) > 1
-    # np.concatenate, not np.r_: the index trick costs tens of microseconds a call
-    starts = idx[np.concatenate((_TRUE, gap))]
-    ends = idx[np.concatenate((gap, _TRUE))]
+def _spans(t: np.ndarray, codes: np.ndarray, code: int, compiled: bool, limit: int = 3):
+    """``(count, "t = a-b s, c-d s, ...")``: how many spans of consecutive rows flagged
+    ``code`` there are in ``codes`` (the loop's limit row), and the first ``limit`` of them as
+    times (:func:`evtherm.engine.arrays.flag_spans`; count 0, no text, when none)."""
+    starts = np.empty(limit, dtype=np.int64)
+    ends = np.empty(limit, dtype=np.int64)
+    count = engine_compile.kernel("flag_spans", compiled)(codes, float(code), limit, starts, ends)
+    if count == 0:
+        return 0, ""
+    shown = min(count, limit)
     # Python floats: formatting a NumPy scalar costs several microseconds
-    first = t[starts[:limit]].tolist()
-    last = t[ends[:limit]].tolist()
-    shown = [f"{a:.0f}-{b:.0f} s" for a, b in zip(first, last, strict=True)]
-    more = f" and {starts.size - limit} more" if starts.size > limit else ""
-    return "t = " + ", ".join(shown) + more
+    first = t[starts[:shown]].tolist()
+    last = t[ends[:shown]].tolist()
+    text = ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in zip(first, last, strict=True))
+    more = f" and {count - limit} more" if count > limit else ""
+    return count, "t = " + text + more
 
 
-def _limit_warnings(t, limit, soc, sv, warnings: list[str], from_summary: bool = False) -> None:
+def _limit_warnings(
+    t, limit, soc, sv, warnings: list[str], from_summary: bool = False, compiled: bool = False
+) -> None:
     """Say where the BMS limits acted and where the SOC left 0-100 %: never silently.
 
     ``limit`` is the loop's limit output per row (``LIMIT_*``), ``soc`` its SOC [%]. With
     ``from_summary`` the flagged seconds are the loop's own sums (``S_TRACE_MISS_S``,
-    ``S_REGEN_LIMITED_S``: the same sums over the same rows), else they are summed here."""
+    ``S_REGEN_LIMITED_S``: the same sums over the same rows), else they are summed here.
+    ``compiled``: the spans are found by the compiled pass."""
     t = np.asarray(t)
     if limit is None:  # a run without the responses: no limit acted
-        flagged = False
-    elif from_summary and sv[L.S_TRACE_MISS_S] == 0.0 and sv[L.S_REGEN_LIMITED_S] == 0.0:
-        # no flagged row held for any time: only the last row (held over nothing) may be one
-        flagged = bool(limit.size) and limit[-1] > L.LIMIT_NONE
+        miss_any = regen_any = False
+    elif from_summary:
+        # the loop's sums hold time over every flagged row but the last (held over nothing;
+        # times increase strictly): a code is there when its sum is, or on the last row
+        last = limit[-1] if limit.size else L.LIMIT_NONE
+        miss_any = sv[L.S_TRACE_MISS_S] > 0.0 or last == L.LIMIT_TRACE_MISS
+        regen_any = sv[L.S_REGEN_LIMITED_S] > 0.0 or last == L.LIMIT_REGEN
     else:
-        limit = np.asarray(limit)
-        flagged = bool(limit.size) and limit.max() > L.LIMIT_NONE
-    if flagged:
-        miss = limit == L.LIMIT_TRACE_MISS
-        if miss.any():
-            seconds = sv[L.S_TRACE_MISS_S] if from_summary else _flagged_time_s(t, miss)
-            warnings.append(
-                f"the car cannot follow the speed trace: the power demand exceeds the BMS "
-                f"discharge limit (battery.discharge_power_limit_W, derated by SOC and "
-                f"temperature) for {seconds:.0f} s ({_spans(t, miss)}); the "
-                "trace is kept as given and the pack delivers only the limit there"
-            )
-        regen = limit == L.LIMIT_REGEN
-        if regen.any():
-            seconds = sv[L.S_REGEN_LIMITED_S] if from_summary else _flagged_time_s(t, regen)
-            warnings.append(
-                f"regeneration limited by the BMS charge limit (battery.charge_power_limit_W, "
-                f"tapered to 0 at full and derated cold) for "
-                f"{seconds:.0f} s ({_spans(t, regen)}); the "
-                "friction brakes take the rest"
-            )
+        limit = np.ascontiguousarray(limit, dtype=float)
+        miss_any = regen_any = bool(limit.size) and limit.max() > L.LIMIT_NONE
+    count, spans = _spans(t, limit, L.LIMIT_TRACE_MISS, compiled) if miss_any else (0, "")
+    if count:
+        seconds = (
+            sv[L.S_TRACE_MISS_S]
+            if from_summary
+            else _flagged_time_s(t, limit == L.LIMIT_TRACE_MISS)
+        )
+        warnings.append(
+            f"the car cannot follow the speed trace: the power demand exceeds the BMS "
+            f"discharge limit (battery.discharge_power_limit_W, derated by SOC and "
+            f"temperature) for {seconds:.0f} s ({spans}); the "
+            "trace is kept as given and the pack delivers only the limit there"
+        )
+    count, spans = _spans(t, limit, L.LIMIT_REGEN, compiled) if regen_any else (0, "")
+    if count:
+        seconds = (
+            sv[L.S_REGEN_LIMITED_S] if from_summary else _flagged_time_s(t, limit == L.LIMIT_REGEN)
+        )
+        warnings.append(
+            f"regeneration limited by the BMS charge limit (battery.charge_power_limit_W, "
+            f"tapered to 0 at full and derated cold) for "
+            f"{seconds:.0f} s ({spans}); the "
+            "friction brakes take the rest"
+        )
     if sv[L.S_SOC_MAX] > 100.0:
         soc = np.asarray(soc)
         above = np.flatnonzero(soc > 100.0)
@@ -641,42 +661,42 @@ def summarise(sv, time_s, params: Params, cycle: Cycle, status: str, warnings: l
     :mod:`evtherm.engine.layout`: first and last values, extremes, sums, the first row at or
     below the SOC floor and the row before it), not from the time series.
     """
+    # sv holds Python floats (the loop's vector as a list): one dict, no conversions
     rows = int(sv[L.S_ROWS])
-    t0 = float(sv[L.S_TIME_FIRST])
-    duration = float(sv[L.S_TIME_LAST]) - t0
-    distance = float(sv[L.S_DISTANCE_KM])
-    energy_kWh = float(sv[L.S_ENERGY_WH]) / 1000.0
-    soc0 = float(sv[L.S_SOC_FIRST])
+    duration = sv[L.S_TIME_LAST] - sv[L.S_TIME_FIRST]
+    distance = sv[L.S_DISTANCE_KM]
+    energy_kWh = sv[L.S_ENERGY_WH] / 1000.0
+    soc0 = sv[L.S_SOC_FIRST]
     floor = params.battery.soc_floor_pct
+    cabin_last = sv[L.S_CABIN_LAST]
     summary: dict[str, Any] = {
         "duration_s": duration,
         "distance_km": distance,
-        "charge_Ah": float(sv[L.S_CHARGE_AH]),
+        "charge_Ah": sv[L.S_CHARGE_AH],
         "energy_kWh": energy_kWh,
         "consumption_Wh_per_km": energy_kWh * 1000.0 / distance if distance > 0 else None,
         "soc_initial_pct": soc0,
-        "soc_final_pct": float(sv[L.S_SOC_LAST]),
-        "temperature_initial_C": float(sv[L.S_TEMP_FIRST]),
-        "temperature_final_C": float(sv[L.S_TEMP_LAST]),
-        "temperature_max_C": float(sv[L.S_TEMP_MAX]),
-        "temperature_min_C": float(sv[L.S_TEMP_MIN]),
+        "soc_final_pct": sv[L.S_SOC_LAST],
+        "temperature_initial_C": sv[L.S_TEMP_FIRST],
+        "temperature_final_C": sv[L.S_TEMP_LAST],
+        "temperature_max_C": sv[L.S_TEMP_MAX],
+        "temperature_min_C": sv[L.S_TEMP_MIN],
         "warnings": warnings,
+        **_range(sv, floor, duration, distance, status),
+        "status": status,
+        "soc_floor_pct": floor,
+        "average_speed_kmh": distance / duration * 3600.0 if duration > 0 else 0.0,
+        "current_max_A": sv[L.S_CURRENT_MAX],
+        "current_min_A": sv[L.S_CURRENT_MIN],
+        "current_rms_A": math.sqrt(sv[L.S_CURRENT_SQ_SUM] / rows),
+        "btms_energy_kWh": sv[L.S_BTMS_ENERGY_J] / 3.6e6,
+        "hvac_energy_kWh": sv[L.S_HVAC_ENERGY_J] / 3.6e6,
+        "cabin_final_C": cabin_last if math.isfinite(cabin_last) else None,
+        "trace_miss_s": sv[L.S_TRACE_MISS_S],
+        "regen_limited_s": sv[L.S_REGEN_LIMITED_S],
+        "preset": params.name,
+        "cycle": cycle.name,
     }
-    summary.update(_range(sv, floor, duration, distance, status))
-    summary["status"] = status
-    summary["soc_floor_pct"] = floor
-    summary["average_speed_kmh"] = distance / duration * 3600.0 if duration > 0 else 0.0
-    summary["current_max_A"] = float(sv[L.S_CURRENT_MAX])
-    summary["current_min_A"] = float(sv[L.S_CURRENT_MIN])
-    summary["current_rms_A"] = math.sqrt(sv[L.S_CURRENT_SQ_SUM] / rows)
-    summary["btms_energy_kWh"] = float(sv[L.S_BTMS_ENERGY_J]) / 3.6e6
-    summary["hvac_energy_kWh"] = float(sv[L.S_HVAC_ENERGY_J]) / 3.6e6
-    cabin_last = float(sv[L.S_CABIN_LAST])
-    summary["cabin_final_C"] = cabin_last if math.isfinite(cabin_last) else None
-    summary["trace_miss_s"] = float(sv[L.S_TRACE_MISS_S])
-    summary["regen_limited_s"] = float(sv[L.S_REGEN_LIMITED_S])
-    summary["preset"] = params.name
-    summary["cycle"] = cycle.name
     if status == "voltage-cutoff":
         warnings.append(
             f"terminal voltage under load fell below the cut-off "
