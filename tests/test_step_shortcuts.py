@@ -65,7 +65,9 @@ def _tables():
         yield soc.tolist(), RNG.uniform(0.5, 2.5, n).tolist()
 
 
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 def test_soc_segment_gives_soc_factor_over_its_interval(term):
+    # (an SOC of +inf gives 0 * inf = NaN past the last point, in soc_factor as in the segment)
     segment, at_segment, full = term("soc_segment"), term("soc_factor_segment"), term("soc_factor")
     for soc_pts, factors in _tables():
         c = _table_constants(soc_pts, factors)
