@@ -91,6 +91,8 @@ CABIN_HISTORY_NAMES = {
     "heat_to_pack_W": core.O_HEAT_TO_PACK,
     "heater_loop_C": core.O_LOOP,
 }
+#: The output rows of :data:`HISTORY_NAMES` (every one written by :func:`run_arrays`'s loop).
+_HISTORY_ROWS = np.array(sorted(HISTORY_NAMES.values()), dtype=np.int64)
 #: Temperatures outside this band make :func:`evtherm.simulation` warn [C].
 PHYSICAL_TEMPERATURE_C = (-60.0, 100.0)
 
@@ -1037,7 +1039,11 @@ def run_arrays(
     n = len(cycle)
     time_s = np.ascontiguousarray(cycle.time_s, dtype=float)
     speed = np.ascontiguousarray(cycle.speed_mps, dtype=float)
-    speed_row, accel = step_motion(time_s, speed, bool(params.vehicle.interval_speed))
+    # the motion rows in one compiled pass (the loop below is the compiled one)
+    speed_row, accel = np.empty(n), np.empty(n)
+    engine_compile.kernel("motion")(
+        time_s, speed, bool(params.vehicle.interval_speed), speed_row, accel
+    )
     if cycle.grade is not None:
         sin_g, cos_g = slope(cycle.grade)
         g_stride = 1
@@ -1101,7 +1107,15 @@ def run_arrays(
     result.update(
         status=STATUS_NAMES[status], rows=rows, infeasible_row=infeasible_row, floor_row=floor_row
     )
-    guards.finish_arrays(result)
+    # the guard's scan only when the one compiled bound does not clear the rows (it is finite
+    # and below the bound exactly when every entry is; engine.arrays.magnitude)
+    bound = engine_compile.kernel("magnitude")(out, _HISTORY_ROWS, rows) if rows else 0.0
+    if not (
+        bound < 1e100
+        and guards.ABSOLUTE_ZERO_C <= summary[core.S_TEMP_MIN]
+        and summary[core.S_TEMP_MAX] <= guards.MAX_TEMPERATURE_C
+    ):
+        guards.finish_arrays(result)
     return result
 
 
