@@ -83,13 +83,15 @@ HISTORY_NAMES = {
     "limit": core.O_LIMIT,
 }
 #: The cabin's outputs (issue 12) in a batch's histories: ``cabin_C`` is NaN with the cabin
-#: off, ``heater_loop_C`` (the heater's coolant loop) without the loop.
+#: off, ``heater_loop_C`` (the heater's coolant loop) without the loop, ``interior_C`` (the
+#: cabin's interior mass) without it.
 CABIN_HISTORY_NAMES = {
     "cabin_C": core.O_CABIN,
     "hvac_power_W": core.O_HVAC_ELEC,
     "hvac_heat_W": core.O_HVAC_HEAT,
     "heat_to_pack_W": core.O_HEAT_TO_PACK,
     "heater_loop_C": core.O_LOOP,
+    "interior_C": core.O_INTERIOR,
 }
 #: Temperatures outside this band make :func:`evtherm.simulation` warn [C].
 PHYSICAL_TEMPERATURE_C = (-60.0, 100.0)

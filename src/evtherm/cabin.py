@@ -33,7 +33,7 @@ from .thermal import exact_step
 
 __all__ = [
     "ac_cop", "controller", "cop", "exact_step", "heater_cop", "loop_controller", "loop_matrix",
-    "loop_step",
+    "loop_step", "nodes_controller", "nodes_matrix", "nodes_step",
 ]  # fmt: skip
 
 
@@ -162,6 +162,101 @@ def loop_step(
     weights = np.expm1(values) / values
     phi = (vectors * weights) @ np.linalg.inv(vectors)
     return x + dt * (phi @ r).real
+
+
+def nodes_matrix(hvac: HvacParams) -> np.ndarray:
+    """``A`` of the three nodes (air, interior, loop), ``dx/dt = A x + b``, with the cabin's
+    interior mass on: ``[[-(UA + g + k)/C_cab, g/C_cab, k/C_cab], [g/C_int, -g/C_int, 0],
+    [k/C_loop, 0, -k/C_loop]]`` [1/s], ``k = 0`` without the heater loop."""
+    ua, g = hvac.cabin_conductance_W_K, hvac.interior_conductance_W_K
+    k = hvac.heater_core_conductance_W_K if hvac.heater_loop else 0.0
+    c_cab, c_int = hvac.cabin_heat_capacity_J_K, hvac.interior_heat_capacity_J_K
+    c_loop = hvac.loop_heat_capacity_J_K
+    return np.array([
+        [-(ua + g + k) / c_cab, g / c_cab, k / c_cab],
+        [g / c_int, -g / c_int, 0.0],
+        [k / c_loop, 0.0, -k / c_loop],
+    ])  # fmt: skip
+
+
+def nodes_controller(
+    hvac: HvacParams, cabin_C: ArrayLike, interior_C: ArrayLike, loop_C: ArrayLike,
+    ambient_C: ArrayLike,
+) -> dict:  # fmt: skip
+    """The climate control with the cabin's interior mass (``hvac.interior_*`` > 0).
+
+    The cabin node is the air; the demand holds it against its losses to the ambient and to
+    the interior, ``Q = UA (T_cab - T_amb) + g (T_cab - T_int) - gains + C_cab/tau (T_set -
+    T_cab)``; the heater is :func:`controller`'s without the loop (heat into the air) and
+    :func:`loop_controller`'s with it (``loop_C`` is ignored without the loop). Returns
+    ``heater_W``, ``cooler_W``, ``electrical_W``, ``to_pack_W``, ``to_interior_W`` and the
+    rates ``rate_cabin_K_s``, ``rate_interior_K_s``, ``rate_loop_K_s`` (0 without the loop).
+    The compiled engine: :func:`evtherm.engine.step.nodes_terms`.
+    """
+    cabin = np.asarray(cabin_C, dtype=float)
+    interior = np.asarray(interior_C, dtype=float)
+    ambient = np.asarray(ambient_C, dtype=float)
+    ua, c_cab = hvac.cabin_conductance_W_K, hvac.cabin_heat_capacity_J_K
+    g, c_int = hvac.interior_conductance_W_K, hvac.interior_heat_capacity_J_K
+    gains = hvac.solar_gain_W + hvac.internal_gain_W
+    f = hvac.heater_to_pack_fraction
+    per_W = 1.0 / (1.0 - f) if f < 1.0 else 0.0  # heater heat per W that stays in the car
+    to_interior = g * (cabin - interior)
+    want = (
+        ua * (cabin - ambient) - gains
+        + c_cab / hvac.control_time_constant_s * (hvac.setpoint_C - cabin) + to_interior
+    )  # fmt: skip
+    cooler = np.minimum(np.maximum(-want, 0.0), hvac.ac_max_W)
+    if hvac.heater_loop:
+        loop = np.asarray(loop_C, dtype=float)
+        k, c_loop = hvac.heater_core_conductance_W_K, hvac.loop_heat_capacity_J_K
+        supply = np.minimum(cabin + np.maximum(want, 0.0) / k, hvac.loop_supply_max_C)
+        core = k * (loop - cabin)
+        ask = core + c_loop / hvac.loop_time_constant_s * (supply - loop)
+        heater = np.where(want > 0.0, np.minimum(np.maximum(ask, 0.0) * per_W,
+                                                 hvac.heater_max_W), 0.0)  # fmt: skip
+        into_air = core
+        rate_loop = ((1.0 - f) * heater - core) / c_loop
+    else:
+        heater = np.minimum(np.maximum(want, 0.0) * per_W, hvac.heater_max_W)
+        into_air = (1.0 - f) * heater
+        rate_loop = np.zeros_like(cabin)
+    electrical = cooler / ac_cop(hvac, ambient) + heater / heater_cop(hvac, ambient)
+    return {
+        "heater_W": heater,
+        "cooler_W": cooler,
+        "electrical_W": electrical,
+        "to_pack_W": heater * f,
+        "to_interior_W": to_interior,
+        "rate_cabin_K_s": (ua * (ambient - cabin) + gains - to_interior + into_air - cooler)
+        / c_cab,
+        "rate_interior_K_s": to_interior / c_int,
+        "rate_loop_K_s": rate_loop,
+    }
+
+
+def nodes_step(
+    hvac: HvacParams, state: ArrayLike, rates: ArrayLike, dt: float, exact: bool = True
+) -> np.ndarray:
+    """The three nodes ``(air, interior, loop)`` after ``dt`` with their inputs held:
+    ``x + dt phi(A dt) r`` (:func:`nodes_matrix`), through the eigenvectors of the symmetric
+    ``C^(1/2) A C^(-1/2)`` (``A = C^-1 G`` with the conductance matrix ``G`` symmetric);
+    explicit Euler ``x + dt r`` when ``exact`` is False. The compiled engine: its
+    :func:`~evtherm.engine.step.nodes_phi` (scaling and squaring) and ``nodes_step``."""
+    x = np.asarray(state, dtype=float)
+    r = np.asarray(rates, dtype=float)
+    if not exact:
+        return x + dt * r
+    root = np.sqrt([hvac.cabin_heat_capacity_J_K, hvac.interior_heat_capacity_J_K,
+                    hvac.loop_heat_capacity_J_K])  # fmt: skip
+    sym = nodes_matrix(hvac) * dt * root[:, None] / root[None, :]
+    values, vectors = np.linalg.eigh(0.5 * (sym + sym.T))
+    small = np.abs(values) < 1e-6
+    safe = np.where(small, 1.0, values)
+    weights = np.where(small, 1.0 + values / 2.0 + values**2 / 6.0, np.expm1(safe) / safe)
+    phi_sym = (vectors * weights) @ vectors.T
+    phi = phi_sym / root[:, None] * root[None, :]
+    return x + dt * (phi @ r)
 
 
 def preconditioned_loop_C(hvac: HvacParams, ambient_C: float) -> float:

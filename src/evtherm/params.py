@@ -399,6 +399,23 @@ class HvacParams:
     tracks it: ``Q_h = min(max(k (T_loop - T_cab) + C_loop/loop_time_constant_s (T_sup -
     T_loop), 0)/(1 - f), heater_max_W)`` while ``Q > 0``, 0 otherwise. ``loop_initial_C``
     (None: the ambient of the first row, a soaked car) is the loop's start.
+
+    ``interior_heat_capacity_J_K`` and ``interior_conductance_W_K`` (both > 0 to switch it on;
+    0, the default, is off) split the cabin into its air and its interior mass (seats, trim,
+    glass): the cabin node above becomes the air the sensor reads, of capacity
+    ``cabin_heat_capacity_J_K``, and a third node at ``T_int`` of capacity ``C_int`` exchanges
+    ``g (T_cab - T_int)`` with it (``g`` the interior conductance); the interior has no other
+    path::
+
+        C_cab dT_cab/dt = UA_cab (T_amb - T_cab) + g (T_int - T_cab) + Q_solar + Q_internal
+                          + Q_in - Q_c
+        C_int dT_int/dt = g (T_cab - T_int)
+
+    (``Q_in`` the heater's share, or ``k (T_loop - T_cab)`` with the loop). The controller's
+    demand then holds the air against both its losses,
+    ``Q = UA_cab (T_cab - T_amb) + g (T_cab - T_int) - gains + C_cab/tau (T_set - T_cab)``.
+    ``interior_initial_C`` (None: the cabin's start) is the interior's start. ``g -> 0`` or
+    ``C_int -> 0`` is the model without it.
     """
 
     enabled: float = 0.0
@@ -422,6 +439,13 @@ class HvacParams:
     loop_supply_max_C: float = 70.0
     loop_time_constant_s: float = 60.0
     loop_initial_C: float | None = None
+    interior_heat_capacity_J_K: float = 0.0
+    interior_conductance_W_K: float = 0.0
+    interior_initial_C: float | None = None
+
+    def interior(self) -> bool:
+        """True when the interior-mass node is on (both its capacity and conductance > 0)."""
+        return self.interior_heat_capacity_J_K > 0.0 and self.interior_conductance_W_K > 0.0
 
     def validate(self) -> None:
         _flag("hvac.enabled", self.enabled)
@@ -432,6 +456,10 @@ class HvacParams:
         _positive("hvac.loop_time_constant_s", self.loop_time_constant_s)
         if self.loop_initial_C is not None:
             _within("hvac.loop_initial_C", self.loop_initial_C, -80.0, 120.0)
+        _non_negative("hvac.interior_heat_capacity_J_K", self.interior_heat_capacity_J_K)
+        _non_negative("hvac.interior_conductance_W_K", self.interior_conductance_W_K)
+        if self.interior_initial_C is not None:
+            _within("hvac.interior_initial_C", self.interior_initial_C, -80.0, 90.0)
         _within("hvac.setpoint_C", self.setpoint_C, 10.0, 35.0)
         _positive("hvac.cabin_heat_capacity_J_K", self.cabin_heat_capacity_J_K)
         _positive("hvac.cabin_conductance_W_K", self.cabin_conductance_W_K)
@@ -469,6 +497,10 @@ class HvacParams:
 HVAC_LOOP_KEYS = (
     "loop_heat_capacity_J_K", "heater_core_conductance_W_K", "loop_supply_max_C",
     "loop_time_constant_s", "loop_initial_C",
+)  # fmt: skip
+#: The interior-mass node's own keys (inert unless its capacity and conductance are > 0).
+HVAC_INTERIOR_KEYS = (
+    "interior_heat_capacity_J_K", "interior_conductance_W_K", "interior_initial_C",
 )  # fmt: skip
 
 
@@ -595,6 +627,8 @@ class Params:
                 out.discard("hvac.heater_to_pack_fraction")
         if not self.hvac.heater_loop:
             out |= {f"hvac.{k}" for k in HVAC_LOOP_KEYS}
+        if not self.hvac.interior():
+            out |= {f"hvac.{k}" for k in HVAC_INTERIOR_KEYS}
         return out
 
     def get(self, key: str) -> Any:

@@ -393,6 +393,8 @@ class _ColumnBuilder:
             columns["cabin_C"] = out[L.O_CABIN]
             if params.hvac.heater_loop:
                 columns["heater_loop_C"] = out[L.O_LOOP]
+            if params.hvac.interior():
+                columns["interior_C"] = out[L.O_INTERIOR]
         return columns
 
 
@@ -412,11 +414,16 @@ def _sound(out: np.ndarray, ambient: np.ndarray, sv, params: Params) -> bool:
         return True
     # the cabin and loop rows hold NaN when there is no cabin or loop (no column for the guard)
     loop = params.hvac.enabled and params.hvac.heater_loop
-    rows = out if loop else out[: L.O_LOOP]
+    interior = params.hvac.enabled and params.hvac.interior()
+    rows = out[: L.O_LOOP]
     if params.hvac.enabled:
         parts = (rows,)
     else:
         parts = (rows[: L.O_CABIN], rows[L.O_CABIN + 1 :])
+    if loop:
+        parts += (out[L.O_LOOP : L.O_LOOP + 1],)
+    if interior:
+        parts += (out[L.O_INTERIOR : L.O_INTERIOR + 1],)
     values = [_parameter_scale(params), ambient.max(), ambient.min()]
     for part in parts:
         if part.size:

@@ -24,6 +24,8 @@ from .layout import (
     K_CUTOFF_V,
     K_I0,
     K_I_CUTOFF,
+    K_INT_INITIAL,
+    K_INTERIOR,
     K_LOOP,
     K_LOOP_INITIAL,
     K_SOC_FLOOR,
@@ -46,6 +48,7 @@ from .layout import (
     O_HEAT_TO_PACK,
     O_HVAC_ELEC,
     O_HVAC_HEAT,
+    O_INTERIOR,
     O_LIMIT,
     O_LOOP,
     O_MODE,
@@ -58,6 +61,8 @@ from .layout import (
     P_COOL_ON,
     P_HEAT_ON,
     P_HVAC_ENABLED,
+    P_INT_C,
+    P_INT_UA,
     P_LOOP_ON,
     P_R_BATTERY,
     S_BELOW_DIST,
@@ -114,6 +119,9 @@ from .step import (
     loop_phi,
     loop_step,
     loop_terms,
+    nodes_phi,
+    nodes_step,
+    nodes_terms,
     phi,
     phi_series,
     responsive_terms,
@@ -155,13 +163,18 @@ LANES = 64
     L_TRACE_MISS, L_REGEN_LIMITED, L_CUTOFF_ROW, L_SOC_MAX, L_R_FACTOR, L_RHO, L_LIMIT,
     L_CABIN, L_ROW_CABIN, L_CAB_PHI, L_HVAC_ENERGY, L_HVAC_ELEC, L_HEAT_TO_PACK, L_HVAC_HEAT,
     L_LOOP, L_ROW_LOOP, L_LOOP_ALPHA, L_LOOP_BETA,
-) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 65) * LANES, LANES)  # fmt: skip
-N_LANE_ROWS = N_CONSTANTS + 65
+    L_INTERIOR, L_ROW_INTERIOR, L_NP00, L_NP01, L_NP02, L_NP10, L_NP11, L_NP12, L_NP20, L_NP21,
+    L_NP22,
+) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 76) * LANES, LANES)  # fmt: skip
+N_LANE_ROWS = N_CONSTANTS + 76
 #: The ``cabin`` version of :func:`lanes_step`: no cabin, a cabin, a cabin with its heater loop
 #: in some lane (``hvac.heater_loop``).
 CABIN_NONE = 0
 CABIN_ON = 1
 CABIN_LOOP = 2
+#: ... and the cabin's interior mass in some lane (``hvac.interior_*``): the three nodes of
+#: :func:`.step.nodes_terms` (this version does the heater loop's work too)
+CABIN_NODES = 3
 
 
 def lanes_step(
@@ -193,7 +206,10 @@ def lanes_step(
     ``dt`` changes. ``cabin`` is ``CABIN_LOOP`` when some lane has the heater loop: such a lane
     takes :func:`.step.loop_terms` and :func:`.step.loop_step` (its ``alpha``, ``beta`` of
     :func:`.step.loop_phi` kept like the cabin's ``phi``), the others of the block the cabin
-    without it, selected per lane as :func:`.loop.run` branches.
+    without it, selected per lane as :func:`.loop.run` branches. ``cabin`` is ``CABIN_NODES``
+    when some lane has the cabin's interior mass: such a lane takes :func:`.step.nodes_terms`
+    and :func:`.step.nodes_step` (its ``Phi`` of :func:`.step.nodes_phi` in ``L_NP*``, kept
+    alike), on top of the work of ``CABIN_LOOP``.
     """
     literally(lean)
     literally(resistive)
@@ -265,7 +281,7 @@ def lanes_step(
             hvac_elec_on, to_pack, heater, cooler, cab_tau, cab_eta = cabin_terms(
                 w, LANES, k, cabin_C, ambient
             )
-            if cabin == CABIN_LOOP:
+            if cabin >= CABIN_LOOP:
                 # the heater loop's lanes: loop_terms instead (its rates in cab_tau, cab_eta)
                 loop_on = w[K_LOOP * LANES + k] != 0.0
                 loop_C = w[L_LOOP + k]
@@ -276,6 +292,17 @@ def lanes_step(
                 to_pack = l_pack if loop_on else to_pack
                 heater = l_heater if loop_on else heater
                 cooler = l_cooler if loop_on else cooler
+            if cabin == CABIN_NODES:
+                # the interior mass's lanes: nodes_terms instead (with or without the loop)
+                interior_on = w[K_INTERIOR * LANES + k] != 0.0
+                interior_C = w[L_INTERIOR + k]
+                n_elec, n_pack, n_heater, n_cooler, n_cab, n_int, n_loop = nodes_terms(
+                    w, LANES, k, cabin_C, interior_C, loop_C, ambient
+                )
+                hvac_elec_on = n_elec if interior_on else hvac_elec_on
+                to_pack = n_pack if interior_on else to_pack
+                heater = n_heater if interior_on else heater
+                cooler = n_cooler if interior_on else cooler
             hvac_heat_on = heater - cooler
             extra_on = demand + hvac_elec_on
             heat_on = 0.0 + to_pack
@@ -358,12 +385,23 @@ def lanes_step(
         if cabin:
             # the cabin's step: step.cabin_step with its phi kept by lanes_block
             new_cabin = temperature_step(cabin_C, cab_tau, cab_eta, dt, w[L_CAB_PHI + k])
-            if cabin == CABIN_LOOP:
+            if cabin >= CABIN_LOOP:
                 loop_cabin, new_loop = loop_step(
                     w, LANES, k, cabin_C, loop_C, rate_cab, rate_loop, dt, w[L_LOOP_ALPHA + k],
                     w[L_LOOP_BETA + k],
                 )  # fmt: skip
                 new_cabin = loop_cabin if loop_on else new_cabin
+                if cabin == CABIN_NODES:
+                    nodes_cabin, new_interior, nodes_loop = nodes_step(
+                        cabin_C, interior_C, loop_C, n_cab, n_int, n_loop, dt, w[L_NP00 + k],
+                        w[L_NP01 + k], w[L_NP02 + k], w[L_NP10 + k], w[L_NP11 + k],
+                        w[L_NP12 + k], w[L_NP20 + k], w[L_NP21 + k], w[L_NP22 + k],
+                    )  # fmt: skip
+                    new_cabin = nodes_cabin if interior_on else new_cabin
+                    new_loop = nodes_loop if interior_on else new_loop
+                    w[L_INTERIOR + k] = new_interior if go_on & interior_on else interior_C
+                    if history:
+                        w[L_ROW_INTERIOR + k] = interior_C
                 w[L_LOOP + k] = new_loop if go_on & loop_on else loop_C
                 if history:
                     w[L_ROW_LOOP + k] = loop_C
@@ -515,6 +553,15 @@ def lanes_block(
         w[L_ROW_LOOP + k] = w[L_LOOP + k]
         w[L_LOOP_ALPHA + k] = 1.0
         w[L_LOOP_BETA + k] = 0.0
+        # the interior mass (a third node), at the cabin's start unless set (as loop.run)
+        interior0 = w[K_INT_INITIAL * LANES + k]
+        if not interior0 == interior0:
+            interior0 = cabin0
+        w[L_INTERIOR + k] = interior0 if w[K_INTERIOR * LANES + k] != 0.0 else math.nan
+        w[L_ROW_INTERIOR + k] = w[L_INTERIOR + k]
+        w[L_NP00 + k] = w[L_NP11 + k] = w[L_NP22 + k] = 1.0
+        w[L_NP01 + k] = w[L_NP02 + k] = w[L_NP10 + k] = 0.0
+        w[L_NP12 + k] = w[L_NP20 + k] = w[L_NP21 + k] = 0.0
         w[L_HVAC_ENERGY + k] = 0.0
         w[L_HVAC_ELEC + k] = 0.0
         w[L_HEAT_TO_PACK + k] = 0.0
@@ -567,10 +614,14 @@ def lanes_block(
         if cabin and dt != cabin_dt:
             for k in range(LANES):
                 w[L_CAB_PHI + k] = cabin_phi(cabin_eta(w, LANES, k), dt, exact)
-                if cabin == CABIN_LOOP:
+                if cabin >= CABIN_LOOP:
                     alpha, beta = loop_phi(w, LANES, k, dt, exact)
                     w[L_LOOP_ALPHA + k] = alpha
                     w[L_LOOP_BETA + k] = beta
+                if cabin == CABIN_NODES:
+                    (w[L_NP00 + k], w[L_NP01 + k], w[L_NP02 + k], w[L_NP10 + k], w[L_NP11 + k],
+                     w[L_NP12 + k], w[L_NP20 + k], w[L_NP21 + k],
+                     w[L_NP22 + k]) = nodes_phi(w, LANES, k, dt, exact)  # fmt: skip
             cabin_dt = dt
         n_active, n_big, n_segment = lanes_step(
             w, j, last, dt, speed_all[g], accel_all[g], sin_grade_all[g], cos_grade_all[g],
@@ -618,10 +669,14 @@ def lanes_block(
                         rows_out[O_HVAC_ELEC, j] = 0.0
                         rows_out[O_HEAT_TO_PACK, j] = 0.0
                         rows_out[O_HVAC_HEAT, j] = 0.0
-                    if cabin == CABIN_LOOP:
+                    if cabin >= CABIN_LOOP:
                         rows_out[O_LOOP, j] = w[L_ROW_LOOP + k]
                     else:
                         rows_out[O_LOOP, j] = math.nan
+                    if cabin == CABIN_NODES:
+                        rows_out[O_INTERIOR, j] = w[L_ROW_INTERIOR + k]
+                    else:
+                        rows_out[O_INTERIOR, j] = math.nan
         if n_active == 0:
             break
         distance_km = distance_step(distance_km, speed_all_d[j], dt)
@@ -751,7 +806,8 @@ def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all,
     version (storing them costs more than the step), and a table implies ``resistive`` (which
     handles R = 0 lanes exactly), so a batch needs at most 7 versions, usually one.
     ``cabin``: some lane has its cabin on (issue 12, ``CABIN_ON``; ``CABIN_LOOP`` when some
-    lane has its heater loop too); such a block takes the general version (not lean,
+    lane has its heater loop too, ``CABIN_NODES`` when some lane has the cabin's interior
+    mass); such a block takes the general version (not lean,
     resistive, table) with the cabin, so the cabin adds one version (two with histories), the
     loop one more.
     """
@@ -769,7 +825,11 @@ def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all,
     table = np.any((ocv_bounds[:, 1] - ocv_bounds[:, 0] > 1)[p], axis=1)
     cabin_on = np.any((s[P_HVAC_ENABLED] != 0.0)[p], axis=1)
     loop_on = np.any(((s[P_HVAC_ENABLED] != 0.0) & (s[P_LOOP_ON] != 0.0))[p], axis=1)
+    interior_on = np.any(
+        ((s[P_HVAC_ENABLED] != 0.0) & (s[P_INT_C] > 0.0) & (s[P_INT_UA] > 0.0))[p], axis=1
+    )
     cabin = np.where(loop_on, CABIN_LOOP, np.where(cabin_on, CABIN_ON, CABIN_NONE))
+    cabin = np.where(interior_on, CABIN_NODES, cabin)
     if history:
         return np.zeros_like(lean), np.ones_like(lean), np.ones_like(lean), cabin
     general = cabin_on ^ True

@@ -261,6 +261,15 @@ for _k in range(RSOC_POINTS):
 P_RSOC_F0 = _S.size
 for _k in range(RSOC_POINTS):
     _S.slot(f"P_RSOC_F{_k}", derive=_rsoc_point(1, _k))
+#: the cabin's interior mass, a third node coupled to the cabin air (issue 12; off unless its
+#: capacity and conductance are both > 0)
+P_INT_C = _S.slot("P_INT_C", "hvac.interior_heat_capacity_J_K", fast=False)
+P_INT_UA = _S.slot("P_INT_UA", "hvac.interior_conductance_W_K", fast=False)
+#: the interior's temperature at the start [C] (NaN: the cabin's start)
+P_INT_INITIAL = _S.slot(
+    "P_INT_INITIAL", "hvac.interior_initial_C",
+    derive=lambda p: math.nan if p.hvac.interior_initial_C is None else p.hvac.interior_initial_C,
+)  # fmt: skip
 N_SCALARS = _S.size
 
 #: The vehicle and powertrain vector (the force is computed inside the loop).
@@ -352,7 +361,14 @@ K_RSOC_ON = 87
 K_RSOC_X0 = K_RSOC_ON + 1
 K_RSOC_F0 = K_RSOC_X0 + RSOC_POINTS
 K_RSOC_S0 = K_RSOC_F0 + RSOC_POINTS
-N_CONSTANTS = K_RSOC_S0 + RSOC_POINTS
+#: the cabin's interior mass (a third node, :func:`evtherm.engine.step.nodes_terms`): on/off,
+#: its conductance to the air, 1/capacity, its start (NaN: the cabin's), and the entries of
+#: the nodes' matrix ``A`` (air, interior, loop) that the two-node ``K_A*`` do not hold
+(
+    K_INTERIOR, K_INT_UA, K_INV_C_INT, K_INT_INITIAL, K_N_AA, K_N_AI, K_N_AL, K_N_IA,
+    K_N_LA, K_N_LL,
+) = range(K_RSOC_S0 + RSOC_POINTS, K_RSOC_S0 + RSOC_POINTS + 10)  # fmt: skip
+N_CONSTANTS = K_N_LL + 1
 
 
 # --------------------------------------------------------------------------------------------
@@ -362,9 +378,9 @@ N_CONSTANTS = K_RSOC_S0 + RSOC_POINTS
 (
     O_CURRENT, O_VOLTAGE, O_OCV, O_TEMPERATURE, O_SOC, O_CHARGE, O_ENERGY, O_DISTANCE,
     O_BTMS_HEAT, O_BTMS_ELEC, O_MODE, O_ETA, O_FORCE, O_R_FACTOR, O_AIR_DENSITY, O_LIMIT,
-    O_CABIN, O_HVAC_ELEC, O_HEAT_TO_PACK, O_HVAC_HEAT, O_LOOP,
-) = range(21)  # fmt: skip
-N_OUTPUTS = 21
+    O_CABIN, O_HVAC_ELEC, O_HEAT_TO_PACK, O_HVAC_HEAT, O_LOOP, O_INTERIOR,
+) = range(22)  # fmt: skip
+N_OUTPUTS = 22
 #: ``write_rows`` of :func:`evtherm.engine.loop.run` for a batch's histories: only the rows
 #: that can vary in this run; those constant for it (:func:`evtherm.engine.loop.run_parts`:
 #: the parts of the step it does not use) are the caller's (True writes every row).
@@ -377,7 +393,7 @@ CONSTANT_ROWS = {
     "general": ((O_BTMS_HEAT, 0.0), (O_BTMS_ELEC, 0.0), (O_MODE, float(MODE_OFF))),
     "responsive": ((O_R_FACTOR, 1.0), (O_AIR_DENSITY, None), (O_LIMIT, float(LIMIT_NONE))),
     "cabin": ((O_CABIN, math.nan), (O_HVAC_ELEC, 0.0), (O_HVAC_HEAT, 0.0),
-              (O_HEAT_TO_PACK, 0.0), (O_LOOP, math.nan)),
+              (O_HEAT_TO_PACK, 0.0), (O_LOOP, math.nan), (O_INTERIOR, math.nan)),
 }  # fmt: skip
 
 #: Entries of the per-run summary vector accumulated inside the loop (O(1) memory per run).
@@ -398,9 +414,9 @@ N_SUMMARY = 36
     X_VOLTAGE, X_OCV, X_TAU, X_ETA, X_SPEED, X_STARTED, X_STATUS, X_INFEASIBLE_COUNT,
     X_ETA_NEG_COUNT, X_STEPS, X_BTMS_ELEC, X_TIME_S, X_R_FACTOR, X_LIMIT,
     X_PREV_AMBIENT, X_PREV_GRADE, X_PREV_WIND, X_PREV_POWER, X_PREV_BTMS,
-    X_CABIN, X_CAB_TAU, X_CAB_ETA, X_HVAC_ELEC, X_LOOP,
-) = range(31)  # fmt: skip
-N_STATE = 31
+    X_CABIN, X_CAB_TAU, X_CAB_ETA, X_HVAC_ELEC, X_LOOP, X_INTERIOR, X_INT_RATE, X_LOOP_RATE,
+) = range(34)  # fmt: skip
+N_STATE = 34
 
 #: Layout of the online configuration vector: run constants, then flags.
 C_CONSTANTS = 0

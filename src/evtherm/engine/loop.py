@@ -21,6 +21,8 @@ from .layout import (
     K_CUTOFF_V,
     K_HEAT_ON,
     K_I_CUTOFF,
+    K_INT_INITIAL,
+    K_INTERIOR,
     K_LOOP,
     K_LOOP_INITIAL,
     K_RESPONSIVE,
@@ -46,6 +48,7 @@ from .layout import (
     O_HEAT_TO_PACK,
     O_HVAC_ELEC,
     O_HVAC_HEAT,
+    O_INTERIOR,
     O_LIMIT,
     O_LOOP,
     O_MODE,
@@ -115,6 +118,9 @@ from .step import (
     loop_phi,
     loop_step,
     loop_terms,
+    nodes_phi,
+    nodes_step,
+    nodes_terms,
     phi,
     responsive_terms,
     row,
@@ -238,6 +244,19 @@ def run(
     loop_C = c[K_LOOP_INITIAL]
     if heater_loop and not loop_C == loop_C:
         loop_C = ambient_C[0]
+    # the cabin's interior mass (a third node), at the cabin's start unless set
+    interior = c[K_INTERIOR] != 0.0  # K_INTERIOR is 1 only with the cabin on
+    if not VERSION_CABIN:
+        interior = False
+    interior_C = c[K_INT_INITIAL]
+    if interior and not interior_C == interior_C:
+        interior_C = cabin_C
+    if interior and not heater_loop:
+        loop_C = 0.0  # the decoupled loop node of nodes_step (its rate 0)
+    int_rate = 0.0
+    loop_rate = 0.0
+    nodes_dt = math.nan
+    n00 = n01 = n02 = n10 = n11 = n12 = n20 = n21 = n22 = 0.0
     hvac_elec = 0.0
     to_pack = 0.0
     hvac_heat = 0.0
@@ -296,7 +315,12 @@ def run(
         extra = extra_W[j * extra_stride]
         heat = heat_W[j * heat_stride]
         if cabin:
-            if heater_loop:
+            if interior:
+                # the interior mass: cab_tau, int_rate, loop_rate are the nodes' rates at t_j
+                hvac_elec, to_pack, heater, cooler, cab_tau, int_rate, loop_rate = nodes_terms(
+                    c, 1, 0, cabin_C, interior_C, loop_C, ambient
+                )
+            elif heater_loop:
                 # the heater loop: cab_tau, cab_eta are the two nodes' rates at t_j
                 hvac_elec, to_pack, heater, cooler, cab_tau, cab_eta = loop_terms(
                     c, 1, 0, cabin_C, loop_C, ambient
@@ -355,6 +379,7 @@ def run(
                 out[O_HVAC_ELEC][j] = hvac_elec
                 out[O_HVAC_HEAT][j] = hvac_heat
                 out[O_LOOP][j] = loop_C if heater_loop else math.nan
+                out[O_INTERIOR][j] = interior_C if interior else math.nan
         # the summary of the rows written so far
         if j == 0:
             summary[S_TIME_FIRST] = t_j
@@ -422,7 +447,16 @@ def run(
             phi(-eta * dt) if exact else 1.0, soc_per_As,
         )  # fmt: skip
         distance_km = distance_step(distance_km, speed, dt)
-        if heater_loop:
+        if interior:
+            # the three nodes' exact step, Phi redone when dt changes
+            if dt != nodes_dt:
+                n00, n01, n02, n10, n11, n12, n20, n21, n22 = nodes_phi(c, 1, 0, dt, exact)
+                nodes_dt = dt
+            cabin_C, interior_C, loop_C = nodes_step(
+                cabin_C, interior_C, loop_C, cab_tau, int_rate, loop_rate, dt,
+                n00, n01, n02, n10, n11, n12, n20, n21, n22,
+            )  # fmt: skip
+        elif heater_loop:
             # the two nodes' exact step; cab_tau, cab_eta hold their rates at t_j here
             alpha, beta = loop_phi(c, 1, 0, dt, exact)
             cabin_C, loop_C = loop_step(c, 1, 0, cabin_C, loop_C, cab_tau, cab_eta, dt, alpha,

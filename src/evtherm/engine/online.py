@@ -18,6 +18,8 @@ from .layout import (
     K_CABIN,
     K_CUTOFF_V,
     K_I0,
+    K_INT_INITIAL,
+    K_INTERIOR,
     K_LOOP,
     K_LOOP_INITIAL,
     K_RESPONSIVE,
@@ -37,8 +39,11 @@ from .layout import (
     X_ETA_NEG_COUNT,
     X_HVAC_ELEC,
     X_INFEASIBLE_COUNT,
+    X_INT_RATE,
+    X_INTERIOR,
     X_LIMIT,
     X_LOOP,
+    X_LOOP_RATE,
     X_MODE,
     X_OCV,
     X_PREV_AMBIENT,
@@ -67,6 +72,9 @@ from .step import (
     loop_phi,
     loop_step,
     loop_terms,
+    nodes_phi,
+    nodes_step,
+    nodes_terms,
     phi,
     row,
 )
@@ -137,6 +145,11 @@ def online_step(state, config, ocv_table_V, value, ambient_C, dt_s, grade, wind_
         state[X_CABIN] = cabin0 if cabin0 == cabin0 else ambient_C
         loop0 = config[C_CONSTANTS + K_LOOP_INITIAL]
         state[X_LOOP] = loop0 if loop0 == loop0 else ambient_C
+        # the interior mass (a third node), at the cabin's start unless set
+        interior0 = config[C_CONSTANTS + K_INT_INITIAL]
+        state[X_INTERIOR] = interior0 if interior0 == interior0 else state[X_CABIN]
+        if config[C_CONSTANTS + K_INTERIOR] != 0.0 and config[C_CONSTANTS + K_LOOP] == 0.0:
+            state[X_LOOP] = 0.0  # the decoupled loop node of nodes_step (its rate 0)
     if interval and started:
         # the row of the interval [t_{k-1}, t_k] just ended: the state and inputs of sample
         # k-1 with the interval's mean speed and acceleration (vehicle.step_motion), then
@@ -202,7 +215,18 @@ def _advance_state(state, config, dt, exact, speed):
     state[X_SOC] = soc
     state[X_DISTANCE_KM] = distance_step(state[X_DISTANCE_KM], speed, dt)
     state[X_TIME_S] += dt
-    if config[C_CONSTANTS + K_LOOP] != 0.0:
+    if config[C_CONSTANTS + K_INTERIOR] != 0.0:
+        # the interior mass: X_CAB_TAU, X_INT_RATE, X_LOOP_RATE hold the nodes' rates
+        p = nodes_phi(config, 1, C_CONSTANTS, dt, exact)
+        cabin_C, interior_C, loop_C = nodes_step(
+            state[X_CABIN], state[X_INTERIOR], state[X_LOOP], state[X_CAB_TAU],
+            state[X_INT_RATE], state[X_LOOP_RATE], dt, p[0], p[1], p[2], p[3], p[4], p[5],
+            p[6], p[7], p[8],
+        )  # fmt: skip
+        state[X_CABIN] = cabin_C
+        state[X_INTERIOR] = interior_C
+        state[X_LOOP] = loop_C
+    elif config[C_CONSTANTS + K_LOOP] != 0.0:
         # the heater loop: X_CAB_TAU, X_CAB_ETA hold the two nodes' rates at the row
         alpha, beta = loop_phi(config, 1, C_CONSTANTS, dt, exact)
         cabin_C, loop_C = loop_step(
@@ -226,7 +250,16 @@ def _row_into(state, config, ocv_table_V, speed, accel, value, ambient_C, grade,
     extra = power_W
     heat = 0.0
     if config[C_CONSTANTS + K_CABIN] != 0.0:
-        if config[C_CONSTANTS + K_LOOP] != 0.0:
+        if config[C_CONSTANTS + K_INTERIOR] != 0.0:
+            # the interior mass: X_CAB_TAU, X_INT_RATE, X_LOOP_RATE hold the nodes' rates
+            hvac_elec, to_pack, _heater, _cooler, cab_tau, int_rate, loop_rate = nodes_terms(
+                config, 1, C_CONSTANTS, state[X_CABIN], state[X_INTERIOR], state[X_LOOP],
+                ambient_C,
+            )  # fmt: skip
+            cab_eta = 0.0
+            state[X_INT_RATE] = int_rate
+            state[X_LOOP_RATE] = loop_rate
+        elif config[C_CONSTANTS + K_LOOP] != 0.0:
             # the heater loop: X_CAB_TAU, X_CAB_ETA hold the two nodes' rates
             hvac_elec, to_pack, _heater, _cooler, cab_tau, cab_eta = loop_terms(
                 config, 1, C_CONSTANTS, state[X_CABIN], state[X_LOOP], ambient_C

@@ -99,8 +99,12 @@ from .layout import (
     K_I0,
     K_I_CUTOFF,
     K_INERTIA,
+    K_INT_INITIAL,
+    K_INT_UA,
+    K_INTERIOR,
     K_INV_AIR_DENSITY,
     K_INV_C_CAB,
+    K_INV_C_INT,
     K_INV_C_LOOP,
     K_INV_C_THERM,
     K_INV_CAB_SHARE,
@@ -119,6 +123,12 @@ from .layout import (
     K_LOSS_C0,
     K_LOSS_C1,
     K_LOSS_C2,
+    K_N_AA,
+    K_N_AI,
+    K_N_AL,
+    K_N_IA,
+    K_N_LA,
+    K_N_LL,
     K_OCV_SLOPE,
     K_PRESSURE,
     K_Q0,
@@ -186,6 +196,9 @@ from .layout import (
     P_HEATER_MAX,
     P_HVAC_ENABLED,
     P_I_CUTOFF,
+    P_INT_C,
+    P_INT_INITIAL,
+    P_INT_UA,
     P_LIMIT_COLD,
     P_LIMIT_WARM,
     P_LOOP_C,
@@ -250,7 +263,12 @@ STEP_FUNCTIONS = (
     # the cabin and its climate control (issue 12)
     "hvac_cop", "cabin_terms", "cabin_eta", "cabin_phi", "cabin_step",
     "cabin_demand", "hvac_power", "loop_terms", "loop_phi", "loop_step",
+    "nodes_terms", "mul3", "nodes_phi", "nodes_step",
 )  # fmt: skip
+#: ``nodes_phi``: the scaled matrix's norm bound and the Taylor terms of ``phi`` at it (the
+#: remainder ``0.25**13/14!`` is 2e-19 of ``phi``).
+NODES_SCALED_NORM = 0.25
+NODES_TAYLOR_TERMS = 12
 #: Ambient range over which the COP lines are evaluated [C] (params.HVAC_COP_AMBIENT_RANGE_C).
 COP_AMBIENT_LOW_C = -40.0
 COP_AMBIENT_HIGH_C = 60.0
@@ -865,6 +883,145 @@ def loop_step(c, stride, lane, cabin_C, loop_C, rate_cabin, rate_loop, dt, alpha
     return new_cabin, new_loop
 
 
+def nodes_terms(c, stride, lane, cabin_C, interior_C, loop_C, ambient_C):
+    """The climate control of a row with the cabin's interior mass (``hvac.interior_*``), with
+    or without the heater loop (``K_LOOP``).
+
+    The cabin node is the air the sensor reads; the interior mass takes ``g (T_cab - T_int)``
+    from it. The controller holds the air against both its losses,
+    ``Q = UA (T_cab - T_amb) + g (T_cab - T_int) - gains + C_cab/tau (T_set - T_cab)``, the
+    A/C removes ``Q_c = min(max(-Q, 0), Q_c,max)``; the heater is :func:`cabin_terms`'s (into
+    the air) without the loop, :func:`loop_terms`'s (tracking the supply of ``Q``) with it.
+    Held over the step, the three nodes (air, interior, loop) follow ``dx/dt = A x + b`` with
+    ``A`` a run constant (:func:`nodes_phi`, :func:`nodes_step`); without the loop its node is
+    decoupled (its rate 0, its row and column of ``A`` zero).
+
+    Returns ``(hvac_elec_W, heat_to_pack_W, heater_W, cooler_W, rate_cabin, rate_interior,
+    rate_loop)`` [K/s] at ``t_j``. Twin: :func:`evtherm.cabin.nodes_controller`.
+    """
+    to_interior = c[K_INT_UA * stride + lane] * (cabin_C - interior_C)
+    want = (
+        c[K_CAB_UA * stride + lane] * (cabin_C - ambient_C)
+        - c[K_CAB_GAINS * stride + lane]
+        + c[K_CAB_C_OVER_TAU * stride + lane] * (c[K_CAB_SETPOINT * stride + lane] - cabin_C)
+        + to_interior
+    )
+    cooler = min_of(max_of(-want, 0.0), c[K_AC_MAX * stride + lane])
+    heating = max_of(want, 0.0)
+    inv_share = c[K_INV_CAB_SHARE * stride + lane]
+    heater_max = c[K_HEATER_MAX * stride + lane]
+    # without the loop: the heater's share straight into the air
+    direct = min_of(heating * inv_share, heater_max)
+    # with it: the heater tracks the supply temperature of the demand
+    k = c[K_CORE_UA * stride + lane]
+    supply = min_of(cabin_C + heating * c[K_INV_CORE_UA * stride + lane],
+                    c[K_SUPPLY_MAX * stride + lane])  # fmt: skip
+    core = k * (loop_C - cabin_C)
+    ask = core + c[K_LOOP_C_OVER_TAU * stride + lane] * (supply - loop_C)
+    tracking = min_of(max_of(ask, 0.0) * inv_share, heater_max)
+    tracking = tracking if want > 0.0 else 0.0
+    loop_on = c[K_LOOP * stride + lane] != 0.0
+    heater = tracking if loop_on else direct
+    share = c[K_CAB_SHARE * stride + lane] * heater
+    into_air = core if loop_on else share
+    elec = hvac_power(c, stride, lane, heater, cooler, ambient_C)
+    pack_share = c[K_TO_PACK * stride + lane] * heater
+    rate_cabin = (
+        c[K_CAB_UA * stride + lane] * (ambient_C - cabin_C)
+        + c[K_CAB_GAINS * stride + lane]
+        - to_interior
+        + into_air
+        - cooler
+    ) * c[K_INV_C_CAB * stride + lane]
+    rate_interior = to_interior * c[K_INV_C_INT * stride + lane]
+    rate_loop = (share - core) * c[K_INV_C_LOOP * stride + lane] if loop_on else 0.0
+    return elec, pack_share, heater, cooler, rate_cabin, rate_interior, rate_loop
+
+
+def mul3(a00, a01, a02, a10, a11, a12, a20, a21, a22,
+         b00, b01, b02, b10, b11, b12, b20, b21, b22):  # fmt: skip
+    """The product of two 3x3 matrices given row by row, row by row."""
+    return (
+        a00 * b00 + a01 * b10 + a02 * b20, a00 * b01 + a01 * b11 + a02 * b21,
+        a00 * b02 + a01 * b12 + a02 * b22,
+        a10 * b00 + a11 * b10 + a12 * b20, a10 * b01 + a11 * b11 + a12 * b21,
+        a10 * b02 + a11 * b12 + a12 * b22,
+        a20 * b00 + a21 * b10 + a22 * b20, a20 * b01 + a21 * b11 + a22 * b21,
+        a20 * b02 + a21 * b12 + a22 * b22,
+    )  # fmt: skip
+
+
+def nodes_phi(c, stride, lane, dt, exact):
+    """``Phi = phi(A dt)``, ``phi(M) = (e^M - I) M^-1``, of the three nodes (air, interior,
+    loop) row by row (9 values), so that :func:`nodes_step` is the exact step of
+    ``dx/dt = A x + b`` with ``b`` held; the identity (explicit Euler) when ``exact`` is False.
+
+    ``A = [[-(UA + g + k)/C_cab, g/C_cab, k/C_cab], [g/C_int, -g/C_int, 0],
+    [k/C_loop, 0, -k/C_loop]]`` (``k = 0`` without the loop: its node decoupled, its entries of
+    ``Phi`` exactly 0 and 1). Scaling and squaring: ``N = M/2^s`` with ``|N|_inf <=
+    NODES_SCALED_NORM``, ``phi(N)`` by its Taylor series (Horner, ``NODES_TAYLOR_TERMS``
+    terms), then ``s`` times ``phi(2N) = phi(N) (e^N + I)/2`` with ``e^N = I + N phi(N)``
+    (every factor a function of ``M``: they commute).
+    """
+    if not exact:
+        return 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    m00 = c[K_N_AA * stride + lane] * dt
+    m01 = c[K_N_AI * stride + lane] * dt
+    m02 = c[K_N_AL * stride + lane] * dt
+    m10 = c[K_N_IA * stride + lane] * dt
+    m11 = -m10
+    m20 = c[K_N_LA * stride + lane] * dt
+    m22 = c[K_N_LL * stride + lane] * dt
+    norm = max_of(max_of(abs(m00) + abs(m01) + abs(m02), abs(m10) + abs(m11)),
+                  abs(m20) + abs(m22))  # fmt: skip
+    s = 0
+    scale = 1.0
+    while norm * scale > NODES_SCALED_NORM:
+        scale *= 0.5
+        s += 1
+    n00, n01, n02 = m00 * scale, m01 * scale, m02 * scale
+    n10, n11, n12 = m10 * scale, m11 * scale, 0.0
+    n20, n21, n22 = m20 * scale, 0.0, m22 * scale
+    p00, p01, p02, p10, p11, p12, p20, p21, p22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    for m in range(NODES_TAYLOR_TERMS + 1, 1, -1):
+        inv = 1.0 / m
+        q00, q01, q02, q10, q11, q12, q20, q21, q22 = mul3(
+            n00, n01, n02, n10, n11, n12, n20, n21, n22,
+            p00, p01, p02, p10, p11, p12, p20, p21, p22,
+        )  # fmt: skip
+        p00, p01, p02 = 1.0 + q00 * inv, q01 * inv, q02 * inv
+        p10, p11, p12 = q10 * inv, 1.0 + q11 * inv, q12 * inv
+        p20, p21, p22 = q20 * inv, q21 * inv, 1.0 + q22 * inv
+    for _ in range(s):
+        # e^N + I = 2 I + N phi(N); phi(2N) = phi(N) (e^N + I)/2; N = 2N
+        q00, q01, q02, q10, q11, q12, q20, q21, q22 = mul3(
+            n00, n01, n02, n10, n11, n12, n20, n21, n22,
+            p00, p01, p02, p10, p11, p12, p20, p21, p22,
+        )  # fmt: skip
+        p00, p01, p02, p10, p11, p12, p20, p21, p22 = mul3(
+            p00, p01, p02, p10, p11, p12, p20, p21, p22,
+            1.0 + 0.5 * q00, 0.5 * q01, 0.5 * q02,
+            0.5 * q10, 1.0 + 0.5 * q11, 0.5 * q12,
+            0.5 * q20, 0.5 * q21, 1.0 + 0.5 * q22,
+        )  # fmt: skip
+        n00, n01, n02, n10, n11, n12, n20, n21, n22 = (
+            2.0 * n00, 2.0 * n01, 2.0 * n02, 2.0 * n10, 2.0 * n11, 2.0 * n12, 2.0 * n20,
+            2.0 * n21, 2.0 * n22,
+        )  # fmt: skip
+    return p00, p01, p02, p10, p11, p12, p20, p21, p22
+
+
+def nodes_step(cabin_C, interior_C, loop_C, rate_cabin, rate_interior, rate_loop, dt,
+               p00, p01, p02, p10, p11, p12, p20, p21, p22):  # fmt: skip
+    """The three nodes after ``dt``: ``x + dt Phi r`` with ``r`` the rates at ``t_j``
+    (:func:`nodes_terms`) and ``Phi`` of :func:`nodes_phi`. Returns ``(cabin_C, interior_C,
+    loop_C)``."""
+    new_cabin = cabin_C + dt * (p00 * rate_cabin + p01 * rate_interior + p02 * rate_loop)
+    new_interior = interior_C + dt * (p10 * rate_cabin + p11 * rate_interior + p12 * rate_loop)
+    new_loop = loop_C + dt * (p20 * rate_cabin + p21 * rate_interior + p22 * rate_loop)
+    return new_cabin, new_interior, new_loop
+
+
 # --------------------------------------------------------------------------------------------
 # One row and the step to the next
 # --------------------------------------------------------------------------------------------
@@ -991,6 +1148,21 @@ def run_constants(scalars, vehicle, c, stride, lane):
     c[K_A21 * stride + lane] = k_core / c_loop
     c[K_A22 * stride + lane] = -k_core / c_loop
     c[K_DET_A * stride + lane] = ua_cab * k_core / (c_cab * c_loop)
+    # the cabin's interior mass (a third node; on when its capacity and conductance are > 0)
+    c_int = scalars[P_INT_C]
+    g_int = scalars[P_INT_UA]
+    interior = cabin and c_int > 0.0 and g_int > 0.0
+    k_nodes = k_core if scalars[P_LOOP_ON] != 0.0 else 0.0
+    c[K_INTERIOR * stride + lane] = 1.0 if interior else 0.0
+    c[K_INT_UA * stride + lane] = g_int if interior else 0.0
+    c[K_INV_C_INT * stride + lane] = 1.0 / c_int if interior else 0.0
+    c[K_INT_INITIAL * stride + lane] = scalars[P_INT_INITIAL]
+    c[K_N_AA * stride + lane] = -(ua_cab + (g_int if interior else 0.0) + k_nodes) / c_cab
+    c[K_N_AI * stride + lane] = (g_int if interior else 0.0) / c_cab
+    c[K_N_AL * stride + lane] = k_nodes / c_cab
+    c[K_N_IA * stride + lane] = g_int / c_int if interior else 0.0
+    c[K_N_LA * stride + lane] = k_nodes / c_loop
+    c[K_N_LL * stride + lane] = -k_nodes / c_loop
 
 
 def responsive_terms(scalars, vehicle):
