@@ -23,7 +23,16 @@ heat terms computed from it; inputs are held over ``[t_j, t_{j+1})``):
   C_cab/tau (T_set - T_cab)`` from the heater (a share ``f`` to the pack, ``1 - f`` to the
   cabin, within its maximum) or the A/C (within its maximum), electrical power heat over the
   COP line of the ambient clamped to -40..60 C, drawn from the pack; the cabin's exact step in
-  50 digits like the pack's; a drive's ``heat_W`` into the pack.
+  50 digits like the pack's; a drive's ``heat_W`` into the pack;
+- the heater's coolant loop (``hvac.heater_loop = 1``: the heater heats a loop node, the loop
+  the cabin through the heater core ``k (T_loop - T_cab)``, the heater tracking the supply
+  temperature ``min(T_cab + Q/k, T_sup,max)``) and the cabin's interior mass
+  (``hvac.interior_heat_capacity_J_K``, ``hvac.interior_conductance_W_K`` both > 0: a node
+  exchanging ``g (T_cab - T_int)`` with the cabin air, whose losses the controller's demand
+  includes): the nodes' linear system with the heat held over the step, stepped exactly by the
+  Taylor series of the exponential of the augmented matrix ``[[A dt, b dt], [0, 0]]`` applied
+  to ``(x, 1)``, summed in 60-digit decimal arithmetic until the terms vanish (halving the step
+  while ``|A dt|`` is large).
 
 The parameters are a flat dict with the keys of the parameter files (``thermal.conductance_W_K``
 ...); the voltage curve is given as ``("scaled-soc", coefficients, epsilon)`` or a constant.
@@ -133,6 +142,87 @@ def exact_step(temp, tau, eta, dt):
         return float(T + (ta - et * T) * growth / (-et))
 
 
+def affine_exact_step(a, b, x, dt):
+    """``x(dt)`` of ``dx/dt = A x + b`` (lists; ``A`` square): ``exp([[A, b], [0, 0]] dt)``
+    applied to ``(x, 1)`` by its Taylor series in 60-digit decimals, the step halved (the flow
+    composes) until ``|A dt|_inf <= 8``."""
+    norm = max(sum(abs(v) for v in row) for row in a) * dt
+    if norm > 8.0:
+        half = affine_exact_step(a, b, x, dt / 2.0)
+        return affine_exact_step(a, b, half, dt / 2.0)
+    n = len(x)
+    with localcontext() as ctx:
+        ctx.prec = 60
+        h = Decimal(dt)
+        ad = [[Decimal(v) * h for v in row] for row in a]
+        bd = [Decimal(v) * h for v in b]
+        term = [Decimal(v) for v in x]  # (x, 1): the last entry stays 1, then 0
+        last = Decimal(1)
+        total = list(term)
+        k = 0
+        while True:
+            k += 1
+            new = [(sum(ad[i][m] * term[m] for m in range(n)) + bd[i] * last) / k
+                   for i in range(n)]  # fmt: skip
+            last = Decimal(0)
+            term = new
+            total = [total[i] + term[i] for i in range(n)]
+            if k > 5 and all(abs(v) < Decimal("1e-40") for v in term):
+                break
+        return [float(v) for v in total]
+
+
+def nodes_control(p, cabin, interior, loop, ambient):
+    """The climate control with the heater loop and/or the interior mass: ``(electrical W,
+    heat to the pack W, heater W, A/C W, A, b)`` of ``dx/dt = A x + b`` over the nodes
+    ``[cabin, interior (if on), loop (if on)]`` from the state at ``t_j``."""
+    ua, C = p["hvac.cabin_conductance_W_K"], p["hvac.cabin_heat_capacity_J_K"]
+    gains = p.get("hvac.solar_gain_W", 0.0) + p.get("hvac.internal_gain_W", 0.0)
+    f = p.get("hvac.heater_to_pack_fraction", 0.0)
+    has_int = interior is not None
+    has_loop = loop is not None
+    g = p["hvac.interior_conductance_W_K"] if has_int else 0.0
+    need = (
+        ua * (cabin - ambient) - gains
+        + C / p["hvac.control_time_constant_s"] * (p["hvac.setpoint_C"] - cabin)
+        + (g * (cabin - interior) if has_int else 0.0)
+    )  # fmt: skip
+    q_max = p["hvac.heater_max_W"]
+    if has_loop:
+        k, c_loop = p["hvac.heater_core_conductance_W_K"], p["hvac.loop_heat_capacity_J_K"]
+        supply = min(cabin + max(need, 0.0) / k, p["hvac.loop_supply_max_C"])
+        ask = k * (loop - cabin) + c_loop / p["hvac.loop_time_constant_s"] * (supply - loop)
+        heater = min(max(ask, 0.0) / (1.0 - f), q_max) if need > 0 else 0.0
+    else:
+        heater = min(need / (1.0 - f), q_max) if need > 0 else 0.0
+    cooler = min(-need, p["hvac.ac_max_W"]) if need < 0 else 0.0
+    t = min(max(ambient, -40.0), 60.0)
+    cop_h = p.get("hvac.heater_cop_at_0C", 1.0) + p.get("hvac.heater_cop_per_K", 0.0) * t
+    cop_c = p.get("hvac.ac_cop_at_25C", 2.5) + p.get("hvac.ac_cop_per_K", 0.0) * (t - 25.0)
+    # the conductances between the nodes and their capacities
+    caps = [C]
+    links = []  # (node i, node j, conductance)
+    if has_int:
+        caps.append(p["hvac.interior_heat_capacity_J_K"])
+        links.append((0, len(caps) - 1, g))
+    if has_loop:
+        caps.append(c_loop)
+        links.append((0, len(caps) - 1, k))
+    n = len(caps)
+    a = [[0.0] * n for _ in range(n)]
+    a[0][0] = -ua / C
+    for i, j, cond in links:
+        a[i][i] -= cond / caps[i]
+        a[i][j] += cond / caps[i]
+        a[j][j] -= cond / caps[j]
+        a[j][i] += cond / caps[j]
+    b = [0.0] * n
+    b[0] = (ua * ambient + gains - cooler + (0.0 if has_loop else (1.0 - f) * heater)) / C
+    if has_loop:
+        b[n - 1] = (1.0 - f) * heater / c_loop
+    return heater / cop_h + cooler / cop_c, f * heater, heater, cooler, a, b
+
+
 def mean_temperature_over_step(temp, tau, eta, dt):
     """``(1/dt) * integral of T over the exact step`` (50 digits): for the conservation check."""
     with localcontext() as ctx:
@@ -154,6 +244,8 @@ COLUMNS = (
 )  # fmt: skip
 #: with the cabin on, or a heat channel given (issue 12)
 CABIN_COLUMNS = ("cabin_C", "hvac_power_W", "hvac_heat_W", "heat_to_pack_W")
+#: the heater loop's and the interior mass's temperatures (NaN when off)
+NODE_COLUMNS = ("heater_loop_C", "interior_C")
 
 
 def cabin_control(p, cabin, ambient):
@@ -220,7 +312,15 @@ def run(
     outside_heat = channel(pack_heat_W, 0.0)
     cabin = p.get("hvac.cabin_initial_C")
     cabin = ambient[0] if cabin is None else cabin
-    out = {k: [] for k in COLUMNS + CABIN_COLUMNS}
+    has_loop = cabin_on and p.get("hvac.heater_loop", 0.0) == 1.0
+    has_int = (cabin_on and p.get("hvac.interior_heat_capacity_J_K", 0.0) > 0
+               and p.get("hvac.interior_conductance_W_K", 0.0) > 0)  # fmt: skip
+    loop = p.get("hvac.loop_initial_C") if has_loop else None
+    loop = ambient[0] if has_loop and loop is None else loop
+    interior = p.get("hvac.interior_initial_C") if has_int else None
+    interior = cabin if has_int and interior is None else interior
+    nodes = has_loop or has_int
+    out = {k: [] for k in COLUMNS + CABIN_COLUMNS + NODE_COLUMNS}
     temp, soc0 = float(t0_C), float(soc0_pct)
     charge_Ah = energy_Wh = distance_km = 0.0
     mode = OFF
@@ -253,7 +353,11 @@ def run(
             heat_W / p["btms.cop_heating"] if mode == HEAT
             else cool_W / p["btms.cop_cooling"] if mode == COOL else 0.0
         )  # fmt: skip
-        if cabin_on:
+        if nodes:
+            p_hvac, to_pack, heater, cooler, a_nodes, b_nodes = nodes_control(
+                p, cabin, interior, loop, ambient[j]
+            )
+        elif cabin_on:
             p_hvac, to_pack, heater, cooler = cabin_control(p, cabin, ambient[j])
         else:
             p_hvac = to_pack = heater = cooler = 0.0
@@ -287,8 +391,10 @@ def run(
             "btms_power_W": p_btms, "btms_mode": mode, "eta_per_s": eta,
             "cabin_C": cabin if cabin_on else math.nan, "hvac_power_W": p_hvac,
             "hvac_heat_W": heater - cooler, "heat_to_pack_W": q_in,
+            "heater_loop_C": loop if has_loop else math.nan,
+            "interior_C": interior if has_int else math.nan,
         }  # fmt: skip
-        for k in COLUMNS + CABIN_COLUMNS:
+        for k in COLUMNS + CABIN_COLUMNS + NODE_COLUMNS:
             out[k].append(row[k])
         floor = p.get("battery.soc_floor_pct", 0.0)
         if j > 0 and soc <= floor and stop_at_floor:
@@ -305,7 +411,17 @@ def run(
             temp = exact_step(temp, tau, eta, dt)
         else:
             temp = temp + (tau - eta * temp) * dt  # Eq. 17
-        if cabin_on:
+        if nodes:
+            x = [cabin] + ([interior] if has_int else []) + ([loop] if has_loop else [])
+            if integrator == "exact":
+                x = affine_exact_step(a_nodes, b_nodes, x, dt)
+            else:
+                x = [x[i] + dt * (sum(a_nodes[i][m] * x[m] for m in range(len(x)))
+                                  + b_nodes[i]) for i in range(len(x))]  # fmt: skip
+            cabin = x[0]
+            interior = x[1] if has_int else None
+            loop = x[-1] if has_loop else None
+        elif cabin_on:
             ua_c, c_c = p["hvac.cabin_conductance_W_K"], p["hvac.cabin_heat_capacity_J_K"]
             gains = p.get("hvac.solar_gain_W", 0.0) + p.get("hvac.internal_gain_W", 0.0)
             f = p.get("hvac.heater_to_pack_fraction", 0.0)
