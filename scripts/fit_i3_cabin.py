@@ -437,6 +437,152 @@ def evaluate_loop(fit, loop_fit, trips):
 
 
 # ------------------------------------------------------------------------------------------
+# 7. the cabin's interior mass: the cabin node becomes the air the sensor reads, a third node
+#    (seats, trim, glass) exchanges g (T - T_i) with it
+#    C_a dT/dt = UA (T_amb - T) + Q_int + g (T_i - T) + k (T_L - T)
+#    C_i dT_i/dt = g (T - T_i)
+#    C_L dT_L/dt = (1 - f) P_heater - k (T_L - T)
+#    (the logged heater power drives it; every cabin and loop constant refitted on the cabin
+#    sensor and the heater-core temperature of the winter fit trips; the interior starts at the
+#    cabin's start), then the controller (its demand holds the air against both losses) on the
+#    logged heater power
+# ------------------------------------------------------------------------------------------
+NODES_KEYS = ("cabin_heat_capacity_J_K", "cabin_conductance_W_K", "cabin_internal_gain_W",
+              "interior_heat_capacity_J_K", "interior_conductance_W_K", "loop_heat_capacity_J_K",
+              "heater_core_conductance_W_K")  # fmt: skip
+#: scales of the fitted values (least_squares works on values / scale) and their bounds
+NODES_SCALE = (1e4, 100.0, 100.0, 1e5, 100.0, 1e4, 10.0)
+NODES_LOW = (0.2, 0.1, 0.0, 0.1, 0.05, 0.1, 0.5)
+NODES_HIGH = (30.0, 5.0, 5.0, 30.0, 30.0, 20.0, 100.0)
+
+
+def three_node_maps(v, dt=DT_S):
+    """``(E, G)`` of the exact step of the three nodes (air, interior, loop) with the inputs
+    held, from the exponential of ``[[A, I], [0, 0]] dt`` (scipy; no package code)."""
+    from scipy.linalg import expm
+
+    ca, ua, _, ci, g, cl, k = (v[key] for key in NODES_KEYS)
+    a = np.array([[-(ua + g + k) / ca, g / ca, k / ca], [g / ci, -g / ci, 0.0],
+                  [k / cl, 0.0, -k / cl]])  # fmt: skip
+    block = np.zeros((6, 6))
+    block[:3, :3] = a * dt
+    block[:3, 3:] = np.eye(3) * dt
+    big = expm(block)
+    return big[:3, :3], big[:3, 3:]
+
+
+def nodes_path(d, v, share, *, controller=None):
+    """Air, interior and loop temperatures from the logged cabin and heater-core temperatures
+    at the start, driven by the logged heater power, or with ``controller = (setpoint,
+    tau_ctrl, tau_loop, supply_max, q_max)`` by the modelled one (the package's equations:
+    ``Q = UA (T - T_amb) + g (T - T_i) - Q_int + C_a/tau_ctrl (T_set - T)``, the heater
+    tracking ``min(T + Q/k, T_sup,max)``). Returns ``(air, interior, loop, heater)``."""
+    e, gm = three_node_maps(v)
+    ca, ua, q_int, ci, g, cl, k = (v[key] for key in NODES_KEYS)
+    amb = d["ambient"]
+    n = len(amb)
+    out = np.empty((4, n))
+    x = np.array([cabin_start(d), cabin_start(d), float(d["core"][0])])
+    for j in range(n):
+        a = float(amb[j])
+        if controller is None:
+            q_h = float(d["heater_W"][j])
+        else:
+            setpoint, tau_c, tau_l, supply_max, q_max = controller
+            want = ua * (x[0] - a) + g * (x[0] - x[1]) - q_int + ca / tau_c * (setpoint - x[0])
+            supply = min(x[0] + max(want, 0.0) / k, supply_max)
+            ask = k * (x[2] - x[0]) + cl / tau_l * (supply - x[2])
+            q_h = min(max(ask, 0.0) / share, q_max) if want > 0.0 else 0.0
+        out[:, j] = x[0], x[1], x[2], q_h
+        u = np.array([(ua * a + q_int) / ca, 0.0, share * q_h / cl])
+        x = e @ x + gm @ u
+    return out
+
+
+def fit_winter_nodes(trips, fraction, start_values):
+    """The seven constants of :data:`NODES_KEYS` on the cabin sensor (inside its range) and the
+    heater-core temperature of the winter fit trips (logged heater power)."""
+
+    def unpack(x):
+        return {key: float(xi * sc) for key, xi, sc in zip(NODES_KEYS, x, NODES_SCALE,
+                                                           strict=True)}  # fmt: skip
+
+    def res(x):
+        v = unpack(x)
+        parts = []
+        for d in trips:
+            air, _, loop, _ = nodes_path(d, v, 1.0 - fraction)
+            ok = inside_sensor(d["cabin"])
+            parts += [(air - d["cabin"])[ok], loop - d["core"]]
+        return np.concatenate(parts)
+
+    x0 = [min(max(start_values[key] / sc, lo * 1.01), hi * 0.99)
+          for key, sc, lo, hi in zip(NODES_KEYS, NODES_SCALE, NODES_LOW, NODES_HIGH,
+                                     strict=True)]  # fmt: skip
+    sol = least_squares(res, x0, bounds=(NODES_LOW, NODES_HIGH), x_scale="jac")
+    return unpack(sol.x)
+
+
+def fit_nodes_controller(trips, v, share, setpoint, q_max):
+    """``tau_ctrl``, ``tau_loop``, ``T_sup,max`` of the controller with the interior: the
+    modelled heater power against the logged one (kW) on the winter fit trips."""
+
+    def res(x):
+        parts = []
+        for d in trips:
+            heater = nodes_path(d, v, share, controller=(setpoint, x[0] * 100.0, x[1] * 100.0,
+                                                         x[2] * 10.0, q_max))[3]  # fmt: skip
+            parts.append((heater - d["heater_W"]) / 1000.0)
+        return np.concatenate(parts)
+
+    sol = least_squares(res, [1.0, 0.6, 7.0], bounds=([0.02, 0.05, 3.0], [50.0, 50.0, 10.0]),
+                        x_scale="jac")  # fmt: skip
+    return float(sol.x[0] * 100.0), float(sol.x[1] * 100.0), float(sol.x[2] * 10.0)
+
+
+def fit_nodes_all(winter, fit, loop_fit):
+    f = fit["heater_to_pack_fraction"]
+    start = {
+        "cabin_heat_capacity_J_K": 3e4,
+        "cabin_conductance_W_K": loop_fit["loop_cabin_conductance_W_K"],
+        "cabin_internal_gain_W": min(loop_fit["loop_cabin_internal_gain_W"], 300.0),
+        "interior_heat_capacity_J_K": 1.5e5,
+        "interior_conductance_W_K": 150.0,
+        "loop_heat_capacity_J_K": loop_fit["loop_heat_capacity_J_K"],
+        "heater_core_conductance_W_K": loop_fit["heater_core_conductance_W_K"],
+    }
+    v = fit_winter_nodes(winter, f, start)
+    tau_c, tau_l, supply = fit_nodes_controller(winter, v, 1.0 - f, fit["setpoint_tracked_C"],
+                                                fit["heater_max_W"])  # fmt: skip
+    return {**v, "control_time_constant_s": tau_c, "loop_time_constant_s": tau_l,
+            "loop_supply_max_C": supply}  # fmt: skip
+
+
+def evaluate_nodes(fit, nodes_fit, trips):
+    rows = []
+    share = 1.0 - fit["heater_to_pack_fraction"]
+    ctrl = (fit["setpoint_tracked_C"], nodes_fit["control_time_constant_s"],
+            nodes_fit["loop_time_constant_s"], nodes_fit["loop_supply_max_C"],
+            fit["heater_max_W"])  # fmt: skip
+    for d in trips:
+        ok = inside_sensor(d["cabin"])
+        logged = nodes_path(d, nodes_fit, share)
+        model = nodes_path(d, nodes_fit, share, controller=ctrl)
+        mean_heater = float(np.mean(d["heater_W"]))
+        rows.append({
+            "trip": d["name"],
+            "cabin_rmse_logged_C": rmse(logged[0][ok], d["cabin"][ok]),
+            "core_rmse_logged_C": rmse(logged[2], d["core"]),
+            "cabin_rmse_model_C": rmse(model[0][ok], d["cabin"][ok]),
+            "core_rmse_model_C": rmse(model[2], d["core"]),
+            "heater_rmse_pct_of_mean": 100 * rmse(model[3], d["heater_W"]) / mean_heater,
+            "heater_energy_error_pct": 100 * (np.sum(model[3]) - np.sum(d["heater_W"]))
+            / np.sum(d["heater_W"]),
+        })  # fmt: skip
+    return rows
+
+
+# ------------------------------------------------------------------------------------------
 # 1, 4 through the package (the pack model with R(T) is the package's)
 # ------------------------------------------------------------------------------------------
 FRACTION_GRID = np.round(np.arange(0.0, 0.2001, 0.01), 3)

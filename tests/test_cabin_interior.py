@@ -466,3 +466,20 @@ def test_bad_interior_parameters_exit_2_naming_the_key(tmp_path, capsys, assignm
     assert code == 2, err
     assert key in err and "Traceback" not in err
     assert not out.exists()
+
+
+def test_interior_starts_at_the_cabins_start():
+    """Unset, the interior starts where the cabin air does (a car parked long enough), not at
+    the ambient: the run (plain and compiled) and the online stepper."""
+    from evtherm import OnlineStepper
+    from evtherm.engine import layout
+
+    p = params(**{"hvac.cabin_initial_C": 15.0})
+    cyc = parked(60.0, 1.0, -5.0)
+    for jit in (False, True):
+        ts = simulate(cyc, p, t0_C=0.0, soc0_pct=90.0, jit=jit).timeseries
+        assert ts["interior_C"].iloc[0] == 15.0
+        assert ts["cabin_C"].iloc[0] == 15.0
+    stepper = OnlineStepper(p, 0.0, 90.0)
+    stepper.step(0.0, -5.0, 0.0)
+    assert stepper.state[layout.X_INTERIOR] == 15.0
