@@ -29,7 +29,14 @@ others:
 5. **controller**: the set point tracked (the overview's target, 22 C in every winter trip,
    plus the sensor's steady offset), the heater's maximum power (99th percentile of the
    logged heater power), and the controller's time constant, fitted so that the modelled
-   heater power follows the logged one on the winter fit trips.
+   heater power follows the logged one on the winter fit trips;
+6. **heater loop** (``hvac.heater_loop``): the loop's capacity and the heater core's
+   conductance with the logged heater power, then the loop's controller (see below);
+7. **interior mass** (``hvac.interior_*``): the cabin node as the air the sensor reads and a
+   third node (seats, trim, glass) exchanging ``g (T - T_i)`` with it; every cabin and loop
+   constant refitted with it on the winter fit trips (logged heater power driving the three
+   nodes; cabin sensor and heater-core temperature), then the controller whose demand holds
+   the air against both losses (``--nodes-boot`` replicates).
 
 Intervals: 95 % percentile intervals of a bootstrap over trips (each replicate refits on fit
 trips drawn with replacement; ``--boot`` replicates). The model is written out here with
@@ -729,6 +736,10 @@ def main(argv=None) -> None:
         help="bootstrap replicates of the heater loop's fit (about 8 s each)",
     )  # fmt: skip
     ap.add_argument(
+        "--nodes-boot", type=int, default=20,
+        help="bootstrap replicates of the interior mass's fit (step 7, about 20 s each)",
+    )  # fmt: skip
+    ap.add_argument(
         "--loop-cabin-free", action="store_true",
         help="refit the cabin's capacity, conductance and gain with the heater loop too",
     )  # fmt: skip
@@ -791,7 +802,32 @@ def main(argv=None) -> None:
     for k, v in loop_fit.items():
         lo, hi = loop_intervals[k]
         print(f"{k:30s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]")
+    # 7. the cabin's interior mass (hvac.interior_*): three nodes on the winter fit trips,
+    # intervals from the same bootstrap over trips
+    nodes_fit = fit_nodes_all(winter, fit, loop_fit)
+    rng = np.random.default_rng(args.seed + 2)
+    nodes_boots = []
+    for _ in range(args.nodes_boot):
+        w = [winter[i] for i in rng.integers(0, len(winter), len(winter))]
+        nodes_boots.append(fit_nodes_all(w, fit, loop_fit))
+    nodes_intervals = bootstrap_intervals(nodes_fit, nodes_boots)
+    print("\ninterior mass (three nodes, every cabin and loop constant refitted):")
+    for k, v in nodes_fit.items():
+        lo, hi = nodes_intervals[k]
+        at_bound = ""
+        if k in NODES_KEYS:
+            i = NODES_KEYS.index(k)
+            low, high = NODES_LOW[i] * NODES_SCALE[i], NODES_HIGH[i] * NODES_SCALE[i]
+            if v <= low * 1.001 or v >= high * 0.999:
+                at_bound = "  (at its bound)"
+        print(f"{k:30s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]{at_bound}")
     report = {
+        "interior": nodes_fit,
+        "interior_interval_95": nodes_intervals,
+        "interior_winter_fit": evaluate_nodes(fit, nodes_fit, winter),
+        "interior_winter_validation": evaluate_nodes(
+            fit, nodes_fit, [trips[t] for t in WINTER_VAL]
+        ),
         "heater_loop": loop_fit,
         "heater_loop_interval_95": loop_intervals,
         "heater_loop_winter_fit": evaluate_loop(fit, loop_fit, winter),
@@ -808,7 +844,8 @@ def main(argv=None) -> None:
         "summer_validation": evaluate(fit, [trips[t] for t in SUMMER_VAL], winter=False),
     }
     for part in ("winter_fit", "winter_validation", "summer_fit", "summer_validation",
-                 "heater_loop_winter_fit", "heater_loop_winter_validation"):  # fmt: skip
+                 "heater_loop_winter_fit", "heater_loop_winter_validation",
+                 "interior_winter_fit", "interior_winter_validation"):  # fmt: skip
         print(f"\n{part}:")
         for r in report[part]:
             cells = (f"{k}={v:.3f}" if isinstance(v, float) else v for k, v in r.items())
