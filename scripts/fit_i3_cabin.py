@@ -506,13 +506,21 @@ def nodes_path(d, v, share, *, controller=None):
     return out
 
 
-def fit_winter_nodes(trips, fraction, start_values):
+#: the interior's constants (fixed at 1 J/K and 0 W/K, the node decoupled, with interior off)
+INTERIOR_KEYS = ("interior_heat_capacity_J_K", "interior_conductance_W_K")
+
+
+def fit_winter_nodes(trips, fraction, start_values, interior=True):
     """The seven constants of :data:`NODES_KEYS` on the cabin sensor (inside its range) and the
-    heater-core temperature of the winter fit trips (logged heater power)."""
+    heater-core temperature of the winter fit trips (logged heater power); without
+    ``interior`` the five of the air and the loop, the interior decoupled (``g = 0``)."""
+    free = [i for i, key in enumerate(NODES_KEYS) if interior or key not in INTERIOR_KEYS]
 
     def unpack(x):
-        return {key: float(xi * sc) for key, xi, sc in zip(NODES_KEYS, x, NODES_SCALE,
-                                                           strict=True)}  # fmt: skip
+        v = {"interior_heat_capacity_J_K": 1.0, "interior_conductance_W_K": 0.0}
+        for i, xi in zip(free, x, strict=True):
+            v[NODES_KEYS[i]] = float(xi * NODES_SCALE[i])
+        return v
 
     def res(x):
         v = unpack(x)
@@ -523,10 +531,11 @@ def fit_winter_nodes(trips, fraction, start_values):
             parts += [(air - d["cabin"])[ok], loop - d["core"]]
         return np.concatenate(parts)
 
-    x0 = [min(max(start_values[key] / sc, lo * 1.01), hi * 0.99)
-          for key, sc, lo, hi in zip(NODES_KEYS, NODES_SCALE, NODES_LOW, NODES_HIGH,
-                                     strict=True)]  # fmt: skip
-    sol = least_squares(res, x0, bounds=(NODES_LOW, NODES_HIGH), x_scale="jac")
+    low = [NODES_LOW[i] for i in free]
+    high = [NODES_HIGH[i] for i in free]
+    x0 = [min(max(start_values[NODES_KEYS[i]] / NODES_SCALE[i], lo * 1.01), hi * 0.99)
+          for i, lo, hi in zip(free, low, high, strict=True)]  # fmt: skip
+    sol = least_squares(res, x0, bounds=(low, high), x_scale="jac")
     return unpack(sol.x)
 
 
@@ -547,7 +556,7 @@ def fit_nodes_controller(trips, v, share, setpoint, q_max):
     return float(sol.x[0] * 100.0), float(sol.x[1] * 100.0), float(sol.x[2] * 10.0)
 
 
-def fit_nodes_all(winter, fit, loop_fit):
+def fit_nodes_all(winter, fit, loop_fit, interior=True):
     f = fit["heater_to_pack_fraction"]
     start = {
         "cabin_heat_capacity_J_K": 3e4,
@@ -558,7 +567,7 @@ def fit_nodes_all(winter, fit, loop_fit):
         "loop_heat_capacity_J_K": loop_fit["loop_heat_capacity_J_K"],
         "heater_core_conductance_W_K": loop_fit["heater_core_conductance_W_K"],
     }
-    v = fit_winter_nodes(winter, f, start)
+    v = fit_winter_nodes(winter, f, start, interior)
     tau_c, tau_l, supply = fit_nodes_controller(winter, v, 1.0 - f, fit["setpoint_tracked_C"],
                                                 fit["heater_max_W"])  # fmt: skip
     return {**v, "control_time_constant_s": tau_c, "loop_time_constant_s": tau_l,
@@ -802,32 +811,39 @@ def main(argv=None) -> None:
     for k, v in loop_fit.items():
         lo, hi = loop_intervals[k]
         print(f"{k:30s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]")
-    # 7. the cabin's interior mass (hvac.interior_*): three nodes on the winter fit trips,
-    # intervals from the same bootstrap over trips
-    nodes_fit = fit_nodes_all(winter, fit, loop_fit)
-    rng = np.random.default_rng(args.seed + 2)
-    nodes_boots = []
-    for _ in range(args.nodes_boot):
-        w = [winter[i] for i in rng.integers(0, len(winter), len(winter))]
-        nodes_boots.append(fit_nodes_all(w, fit, loop_fit))
-    nodes_intervals = bootstrap_intervals(nodes_fit, nodes_boots)
-    print("\ninterior mass (three nodes, every cabin and loop constant refitted):")
-    for k, v in nodes_fit.items():
-        lo, hi = nodes_intervals[k]
-        at_bound = ""
-        if k in NODES_KEYS:
-            i = NODES_KEYS.index(k)
-            low, high = NODES_LOW[i] * NODES_SCALE[i], NODES_HIGH[i] * NODES_SCALE[i]
-            if v <= low * 1.001 or v >= high * 0.999:
-                at_bound = "  (at its bound)"
-        print(f"{k:30s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]{at_bound}")
-    report = {
-        "interior": nodes_fit,
-        "interior_interval_95": nodes_intervals,
-        "interior_winter_fit": evaluate_nodes(fit, nodes_fit, winter),
-        "interior_winter_validation": evaluate_nodes(
-            fit, nodes_fit, [trips[t] for t in WINTER_VAL]
-        ),
+    # 7. the cabin's interior mass (hvac.interior_*): three nodes on the winter fit trips, and
+    # the same refit with the interior off (two nodes), intervals from the same bootstrap over
+    # trips
+    report = {}
+    for tag, interior in (("interior", True), ("interior_off", False)):
+        nodes_fit = fit_nodes_all(winter, fit, loop_fit, interior)
+        rng = np.random.default_rng(args.seed + 2)
+        nodes_boots = []
+        for _ in range(args.nodes_boot):
+            w = [winter[i] for i in rng.integers(0, len(winter), len(winter))]
+            nodes_boots.append(fit_nodes_all(w, fit, loop_fit, interior))
+        nodes_intervals = bootstrap_intervals(nodes_fit, nodes_boots)
+        print(f"\n{tag} (step 7, every cabin and loop constant refitted):")
+        for k, v in nodes_fit.items():
+            if not interior and k in INTERIOR_KEYS:
+                continue
+            lo, hi = nodes_intervals[k]
+            at_bound = ""
+            if k in NODES_KEYS:
+                i = NODES_KEYS.index(k)
+                low, high = NODES_LOW[i] * NODES_SCALE[i], NODES_HIGH[i] * NODES_SCALE[i]
+                if v <= low * 1.001 or v >= high * 0.999:
+                    at_bound = "  (at its bound)"
+            print(f"{k:30s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]{at_bound}")
+        report |= {
+            tag: nodes_fit,
+            f"{tag}_interval_95": nodes_intervals,
+            f"{tag}_winter_fit": evaluate_nodes(fit, nodes_fit, winter),
+            f"{tag}_winter_validation": evaluate_nodes(
+                fit, nodes_fit, [trips[t] for t in WINTER_VAL]
+            ),
+        }
+    report |= {
         "heater_loop": loop_fit,
         "heater_loop_interval_95": loop_intervals,
         "heater_loop_winter_fit": evaluate_loop(fit, loop_fit, winter),
@@ -845,7 +861,8 @@ def main(argv=None) -> None:
     }
     for part in ("winter_fit", "winter_validation", "summer_fit", "summer_validation",
                  "heater_loop_winter_fit", "heater_loop_winter_validation",
-                 "interior_winter_fit", "interior_winter_validation"):  # fmt: skip
+                 "interior_winter_fit", "interior_winter_validation",
+                 "interior_off_winter_fit", "interior_off_winter_validation"):  # fmt: skip
         print(f"\n{part}:")
         for r in report[part]:
             cells = (f"{k}={v:.3f}" if isinstance(v, float) else v for k, v in r.items())
