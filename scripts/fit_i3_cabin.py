@@ -574,6 +574,24 @@ def fit_nodes_all(winter, fit, loop_fit, interior=True):
             "loop_supply_max_C": supply}  # fmt: skip
 
 
+def summer_refit(summer, nodes_fit, boots, seed):
+    """Step 3 (the A/C's effective COP and the solar gain on the summer fit trips) again with
+    the cabin of ``nodes_fit``, its A/C maximum (the largest 99th percentile of the A/C power
+    times the COP) and 95 % intervals of a bootstrap over the summer fit trips."""
+    c, ua, q_int = (nodes_fit[k] for k in NODES_KEYS[:3])
+
+    def one(trips):
+        cop, q_solar = fit_summer_cabin(trips, c, ua, q_int)
+        q99 = max(float(np.percentile(d["ac_W"], 99)) for d in trips)
+        return {"ac_cabin_cop": cop, "solar_gain_W": q_solar, "ac_max_W": q99 * cop}
+
+    out = one(summer)
+    rng = np.random.default_rng(seed)
+    reps = [one([summer[i] for i in rng.integers(0, len(summer), len(summer))])
+            for _ in range(boots)]  # fmt: skip
+    return out, bootstrap_intervals(out, reps)
+
+
 def evaluate_nodes(fit, nodes_fit, trips):
     rows = []
     share = 1.0 - fit["heater_to_pack_fraction"]
@@ -835,6 +853,14 @@ def main(argv=None) -> None:
                 if v <= low * 1.001 or v >= high * 0.999:
                     at_bound = "  (at its bound)"
             print(f"{k:30s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]{at_bound}")
+        if not interior:
+            summer_fit, summer_intervals = summer_refit(summer, nodes_fit, args.boot, args.seed + 3)
+            print("  with this cabin, step 3 again on the summer fit trips:")
+            for k, v in summer_fit.items():
+                lo, hi = summer_intervals[k]
+                print(f"  {k:28s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]")
+            report |= {"interior_off_summer": summer_fit,
+                       "interior_off_summer_interval_95": summer_intervals}  # fmt: skip
         report |= {
             tag: nodes_fit,
             f"{tag}_interval_95": nodes_intervals,
