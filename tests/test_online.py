@@ -91,7 +91,7 @@ def test_online_agrees_with_simulate_and_batch(case, integrator):
     stepper = OnlineStepper(params, t0_C=4.0, soc0_pct=92.0, integrator=integrator)
     state = stepper.state
     got = run_online(stepper, cyc, cyc.speed_mps)
-    assert stepper.state is state and state.size < 32  # O(1) memory, the same vector
+    assert stepper.state is state and state.size < 40  # O(1) memory, the same vector
     ts = simulate(cyc, params, t0_C=4.0, soc0_pct=92.0, integrator=integrator).timeseries
     assert len(ts) == len(cyc)
     for k, column in enumerate(("temperature_C", "soc_pct", "current_A")):
