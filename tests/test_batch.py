@@ -347,7 +347,7 @@ def test_histories_after_an_early_end_are_nan_in_every_column():
     stopped = int(np.flatnonzero(rows < rows.max())[0])
     for name, hist in result.histories.items():
         assert np.isnan(hist[stopped, rows[stopped] :]).all(), name
-        if name not in ("cabin_C", "heater_loop_C"):  # NaN without a cabin, a loop
+        if name not in ("cabin_C", "heater_loop_C", "interior_C"):  # NaN without them
             assert np.isfinite(hist[stopped, : rows[stopped]]).all(), name
 
 
