@@ -20,7 +20,10 @@ cabin temperature then moves by the exact step of ``dT/dt = tau_c - eta_c T`` (t
 Eq. 16).
 
 The compiled engine computes the same in :func:`evtherm.engine.step.cabin_terms` (held equal
-to :func:`controller` by ``tests/test_cabin.py``).
+to :func:`controller` by ``tests/test_cabin.py``). With the heater's coolant loop
+(:func:`loop_controller`, :func:`loop_step`) and with the cabin's interior mass
+(:func:`nodes_controller`, :func:`nodes_step`: the cabin node is then the air, a third node
+exchanges ``g (T_cab - T_int)`` with it) the nodes are stepped exactly with their inputs held.
 """
 
 from __future__ import annotations
