@@ -81,6 +81,7 @@ def test_leaf_values_come_from_the_file_and_say_so():
             "thermal.initial_C",
             "hvac.cabin_initial_C",
             "hvac.loop_initial_C",
+            "hvac.interior_initial_C",
         }:
             continue
         source = params.sources[key]
