@@ -197,8 +197,12 @@ def test_steady_state_holds_the_set_point_with_the_interior_at_it(loop):
     heater delivering the air's losses ``(UA (T_set - T_amb) - gains)/(1 - f)`` (no flow into
     the interior at rest), the loop at the supply that carries them."""
     amb = -5.0
-    res = simulate(parked(3 * 3600.0, 10.0, amb), params(**{"hvac.heater_loop": loop,
-                   "hvac.interior_conductance_W_K": 800.0}), t0_C=0.0, soc0_pct=90.0)
+    res = simulate(
+        parked(3 * 3600.0, 10.0, amb),
+        params(**{"hvac.heater_loop": loop, "hvac.interior_conductance_W_K": 800.0}),
+        t0_C=0.0,
+        soc0_pct=90.0,
+    )
     assert res.status == "complete"
     ts = res.timeseries
     last = ts.iloc[-1]
@@ -225,9 +229,11 @@ def test_small_interior_tends_to_the_model_without_it(key, loop):
     off = simulate(cyc, params(**base), t0_C=0.0, soc0_pct=90.0).timeseries
     gaps = []
     for size in (1e-2, 1e-3, 1e-4):
-        extra = {**base, "hvac.interior_heat_capacity_J_K": 150000.0 * (size if "capacity" in key
-                                                                         else 1.0),
-                 "hvac.interior_conductance_W_K": 200.0 * (size if "conductance" in key else 1.0)}
+        extra = {
+            **base,
+            "hvac.interior_heat_capacity_J_K": 150000.0 * (size if "capacity" in key else 1.0),
+            "hvac.interior_conductance_W_K": 200.0 * (size if "conductance" in key else 1.0),
+        }
         on = simulate(cyc, params(**extra), t0_C=0.0, soc0_pct=90.0).timeseries
         gaps.append(float(np.max(np.abs(on["cabin_C"] - off["cabin_C"]))))
     assert gaps[0] > 1e-3
