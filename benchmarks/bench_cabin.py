@@ -6,7 +6,8 @@ heater's pack share), both in the lock-step lanes (``layout="lanes"``, the cabin
 step), and, as the baseline of the same run, the cabin on through the per-run kernel
 (``layout="runs"``: one ``engine.loop.run`` per run, the path cabin runs took before they ran in
 lanes); the same with the heater's coolant loop (``hvac.heater_loop = 1``) in the lanes and the
-per-run kernel. Prints medians, vehicle-steps per second, the ratios, and the first call's CPU
+per-run kernel, and with the cabin's interior mass too (``hvac.interior_*``, the three
+nodes). Prints medians, vehicle-steps per second, the ratios, and the first call's CPU
 time of each (the lock-step versions compile on first use). The issue's target is >= 80 M
 vehicle-steps/s with the cabin on.
 
@@ -60,6 +61,10 @@ def main() -> int:
     variants["climate control and loop on"] = variants["climate control on"].with_values(
         {"hvac.heater_loop": 1.0}
     )
+    # ... and the cabin's interior mass (hvac.interior_*: the three nodes, CABIN_NODES)
+    variants["loop and interior on"] = variants["climate control and loop on"].with_values(
+        {"hvac.interior_heat_capacity_J_K": 150000.0, "hvac.interior_conductance_W_K": 150.0}
+    )
     drives = pack_drives([udds])
     n_steps = runs * len(udds)
     print(f"{runs} runs x UDDS ({len(udds)} steps) = {n_steps:,} vehicle-steps, 2 threads")
@@ -68,6 +73,7 @@ def main() -> int:
     cases = [(label, params, "lanes") for label, params in variants.items()]
     cases.append(("climate control on", variants["climate control on"], "runs"))
     cases.append(("climate control and loop on", variants["climate control and loop on"], "runs"))
+    cases.append(("loop and interior on", variants["loop and interior on"], "runs"))
     for label, params, layout in cases:
         packed = pack_params([params]).take(np.zeros(runs, dtype=np.int64))
         packed.vehicle[:, core.V_MASS_KG] = rng.normal(1644.0, 40.0, runs)
@@ -89,6 +95,9 @@ def main() -> int:
     loop = rates["climate control and loop on", "lanes"]
     print(f"  loop on/cabin on (lanes) = {loop / on:.2f}; loop on, lanes/per-run kernel = "
           f"{loop / rates['climate control and loop on', 'runs']:.2f}")  # fmt: skip
+    nodes = rates["loop and interior on", "lanes"]
+    print(f"  interior on/loop on (lanes) = {nodes / loop:.2f}; interior on, lanes/per-run "
+          f"kernel = {nodes / rates['loop and interior on', 'runs']:.2f}")  # fmt: skip
     print(f"  target >= 80 M/s with it on: {'met' if on >= 80e6 else 'missed'}")
     if "--cpu" in sys.argv and not smoke:
         cpu_runs = 2048
