@@ -455,6 +455,8 @@ class _ColumnBuilder:
             columns["cabin_C"] = out[L.O_CABIN]
             if params.hvac.heater_loop:
                 columns["heater_loop_C"] = out[L.O_LOOP]
+            if params.hvac.interior():
+                columns["interior_C"] = out[L.O_INTERIOR]
         return columns
 
 
@@ -511,6 +513,8 @@ def _written_rows(params: Params, parts: dict[str, bool], heat: bool) -> np.ndar
             rows += [L.O_CABIN, L.O_HVAC_ELEC, L.O_HVAC_HEAT]
             if params.hvac.heater_loop:
                 rows.append(L.O_LOOP)
+            if params.hvac.interior():
+                rows.append(L.O_INTERIOR)
         cached = np.array(sorted(rows), dtype=np.int64)
         object.__setattr__(params, key, cached)
     return cached
