@@ -36,6 +36,17 @@ def _cases():
             i3.with_values({"hvac.enabled": 1.0}),
             {"ambient_C": 0.0},
         ),
+        "i3, cabin, loop and interior mass": (
+            udds,
+            i3.with_values(
+                {
+                    "hvac.enabled": 1.0,
+                    "hvac.interior_heat_capacity_J_K": 150_000.0,
+                    "hvac.interior_conductance_W_K": 120.0,
+                }
+            ),
+            {"ambient_C": -3.0},
+        ),
         "i3, lumped cabin (loop NaN)": (
             udds,
             i3.with_values({"hvac.enabled": 1.0, "hvac.heater_loop": 0.0}),
