@@ -29,7 +29,14 @@ others:
 5. **controller**: the set point tracked (the overview's target, 22 C in every winter trip,
    plus the sensor's steady offset), the heater's maximum power (99th percentile of the
    logged heater power), and the controller's time constant, fitted so that the modelled
-   heater power follows the logged one on the winter fit trips.
+   heater power follows the logged one on the winter fit trips;
+6. **heater loop** (``hvac.heater_loop``): the loop's capacity and the heater core's
+   conductance with the logged heater power, then the loop's controller (see below);
+7. **interior mass** (``hvac.interior_*``): the cabin node as the air the sensor reads and a
+   third node (seats, trim, glass) exchanging ``g (T - T_i)`` with it; every cabin and loop
+   constant refitted with it on the winter fit trips (logged heater power driving the three
+   nodes; cabin sensor and heater-core temperature), then the controller whose demand holds
+   the air against both losses (``--nodes-boot`` replicates).
 
 Intervals: 95 % percentile intervals of a bootstrap over trips (each replicate refits on fit
 trips drawn with replacement; ``--boot`` replicates). The model is written out here with
@@ -437,6 +444,179 @@ def evaluate_loop(fit, loop_fit, trips):
 
 
 # ------------------------------------------------------------------------------------------
+# 7. the cabin's interior mass: the cabin node becomes the air the sensor reads, a third node
+#    (seats, trim, glass) exchanges g (T - T_i) with it
+#    C_a dT/dt = UA (T_amb - T) + Q_int + g (T_i - T) + k (T_L - T)
+#    C_i dT_i/dt = g (T - T_i)
+#    C_L dT_L/dt = (1 - f) P_heater - k (T_L - T)
+#    (the logged heater power drives it; every cabin and loop constant refitted on the cabin
+#    sensor and the heater-core temperature of the winter fit trips; the interior starts at the
+#    cabin's start), then the controller (its demand holds the air against both losses) on the
+#    logged heater power
+# ------------------------------------------------------------------------------------------
+NODES_KEYS = ("cabin_heat_capacity_J_K", "cabin_conductance_W_K", "cabin_internal_gain_W",
+              "interior_heat_capacity_J_K", "interior_conductance_W_K", "loop_heat_capacity_J_K",
+              "heater_core_conductance_W_K")  # fmt: skip
+#: scales of the fitted values (least_squares works on values / scale) and their bounds
+NODES_SCALE = (1e4, 100.0, 100.0, 1e5, 100.0, 1e4, 10.0)
+NODES_LOW = (0.2, 0.1, 0.0, 0.1, 0.05, 0.1, 0.5)
+NODES_HIGH = (30.0, 5.0, 5.0, 30.0, 30.0, 20.0, 100.0)
+
+
+def three_node_maps(v, dt=DT_S):
+    """``(E, G)`` of the exact step of the three nodes (air, interior, loop) with the inputs
+    held, from the exponential of ``[[A, I], [0, 0]] dt`` (scipy; no package code)."""
+    from scipy.linalg import expm
+
+    ca, ua, _, ci, g, cl, k = (v[key] for key in NODES_KEYS)
+    a = np.array([[-(ua + g + k) / ca, g / ca, k / ca], [g / ci, -g / ci, 0.0],
+                  [k / cl, 0.0, -k / cl]])  # fmt: skip
+    block = np.zeros((6, 6))
+    block[:3, :3] = a * dt
+    block[:3, 3:] = np.eye(3) * dt
+    big = expm(block)
+    return big[:3, :3], big[:3, 3:]
+
+
+def nodes_path(d, v, share, *, controller=None):
+    """Air, interior and loop temperatures from the logged cabin and heater-core temperatures
+    at the start, driven by the logged heater power, or with ``controller = (setpoint,
+    tau_ctrl, tau_loop, supply_max, q_max)`` by the modelled one (the package's equations:
+    ``Q = UA (T - T_amb) + g (T - T_i) - Q_int + C_a/tau_ctrl (T_set - T)``, the heater
+    tracking ``min(T + Q/k, T_sup,max)``). Returns ``(air, interior, loop, heater)``."""
+    e, gm = three_node_maps(v)
+    ca, ua, q_int, ci, g, cl, k = (v[key] for key in NODES_KEYS)
+    amb = d["ambient"]
+    n = len(amb)
+    out = np.empty((4, n))
+    x = np.array([cabin_start(d), cabin_start(d), float(d["core"][0])])
+    for j in range(n):
+        a = float(amb[j])
+        if controller is None:
+            q_h = float(d["heater_W"][j])
+        else:
+            setpoint, tau_c, tau_l, supply_max, q_max = controller
+            want = ua * (x[0] - a) + g * (x[0] - x[1]) - q_int + ca / tau_c * (setpoint - x[0])
+            supply = min(x[0] + max(want, 0.0) / k, supply_max)
+            ask = k * (x[2] - x[0]) + cl / tau_l * (supply - x[2])
+            q_h = min(max(ask, 0.0) / share, q_max) if want > 0.0 else 0.0
+        out[:, j] = x[0], x[1], x[2], q_h
+        u = np.array([(ua * a + q_int) / ca, 0.0, share * q_h / cl])
+        x = e @ x + gm @ u
+    return out
+
+
+#: the interior's constants (fixed at 1 J/K and 0 W/K, the node decoupled, with interior off)
+INTERIOR_KEYS = ("interior_heat_capacity_J_K", "interior_conductance_W_K")
+
+
+def fit_winter_nodes(trips, fraction, start_values, interior=True):
+    """The seven constants of :data:`NODES_KEYS` on the cabin sensor (inside its range) and the
+    heater-core temperature of the winter fit trips (logged heater power); without
+    ``interior`` the five of the air and the loop, the interior decoupled (``g = 0``)."""
+    free = [i for i, key in enumerate(NODES_KEYS) if interior or key not in INTERIOR_KEYS]
+
+    def unpack(x):
+        v = {"interior_heat_capacity_J_K": 1.0, "interior_conductance_W_K": 0.0}
+        for i, xi in zip(free, x, strict=True):
+            v[NODES_KEYS[i]] = float(xi * NODES_SCALE[i])
+        return v
+
+    def res(x):
+        v = unpack(x)
+        parts = []
+        for d in trips:
+            air, _, loop, _ = nodes_path(d, v, 1.0 - fraction)
+            ok = inside_sensor(d["cabin"])
+            parts += [(air - d["cabin"])[ok], loop - d["core"]]
+        return np.concatenate(parts)
+
+    low = [NODES_LOW[i] for i in free]
+    high = [NODES_HIGH[i] for i in free]
+    x0 = [min(max(start_values[NODES_KEYS[i]] / NODES_SCALE[i], lo * 1.01), hi * 0.99)
+          for i, lo, hi in zip(free, low, high, strict=True)]  # fmt: skip
+    sol = least_squares(res, x0, bounds=(low, high), x_scale="jac")
+    return unpack(sol.x)
+
+
+def fit_nodes_controller(trips, v, share, setpoint, q_max):
+    """``tau_ctrl``, ``tau_loop``, ``T_sup,max`` of the controller with the interior: the
+    modelled heater power against the logged one (kW) on the winter fit trips."""
+
+    def res(x):
+        parts = []
+        for d in trips:
+            heater = nodes_path(d, v, share, controller=(setpoint, x[0] * 100.0, x[1] * 100.0,
+                                                         x[2] * 10.0, q_max))[3]  # fmt: skip
+            parts.append((heater - d["heater_W"]) / 1000.0)
+        return np.concatenate(parts)
+
+    sol = least_squares(res, [1.0, 0.6, 7.0], bounds=([0.02, 0.05, 3.0], [50.0, 50.0, 10.0]),
+                        x_scale="jac")  # fmt: skip
+    return float(sol.x[0] * 100.0), float(sol.x[1] * 100.0), float(sol.x[2] * 10.0)
+
+
+def fit_nodes_all(winter, fit, loop_fit, interior=True):
+    f = fit["heater_to_pack_fraction"]
+    start = {
+        "cabin_heat_capacity_J_K": 3e4,
+        "cabin_conductance_W_K": loop_fit["loop_cabin_conductance_W_K"],
+        "cabin_internal_gain_W": min(loop_fit["loop_cabin_internal_gain_W"], 300.0),
+        "interior_heat_capacity_J_K": 1.5e5,
+        "interior_conductance_W_K": 150.0,
+        "loop_heat_capacity_J_K": loop_fit["loop_heat_capacity_J_K"],
+        "heater_core_conductance_W_K": loop_fit["heater_core_conductance_W_K"],
+    }
+    v = fit_winter_nodes(winter, f, start, interior)
+    tau_c, tau_l, supply = fit_nodes_controller(winter, v, 1.0 - f, fit["setpoint_tracked_C"],
+                                                fit["heater_max_W"])  # fmt: skip
+    return {**v, "control_time_constant_s": tau_c, "loop_time_constant_s": tau_l,
+            "loop_supply_max_C": supply}  # fmt: skip
+
+
+def summer_refit(summer, nodes_fit, boots, seed):
+    """Step 3 (the A/C's effective COP and the solar gain on the summer fit trips) again with
+    the cabin of ``nodes_fit``, its A/C maximum (the largest 99th percentile of the A/C power
+    times the COP) and 95 % intervals of a bootstrap over the summer fit trips."""
+    c, ua, q_int = (nodes_fit[k] for k in NODES_KEYS[:3])
+
+    def one(trips):
+        cop, q_solar = fit_summer_cabin(trips, c, ua, q_int)
+        q99 = max(float(np.percentile(d["ac_W"], 99)) for d in trips)
+        return {"ac_cabin_cop": cop, "solar_gain_W": q_solar, "ac_max_W": q99 * cop}
+
+    out = one(summer)
+    rng = np.random.default_rng(seed)
+    reps = [one([summer[i] for i in rng.integers(0, len(summer), len(summer))])
+            for _ in range(boots)]  # fmt: skip
+    return out, bootstrap_intervals(out, reps)
+
+
+def evaluate_nodes(fit, nodes_fit, trips):
+    rows = []
+    share = 1.0 - fit["heater_to_pack_fraction"]
+    ctrl = (fit["setpoint_tracked_C"], nodes_fit["control_time_constant_s"],
+            nodes_fit["loop_time_constant_s"], nodes_fit["loop_supply_max_C"],
+            fit["heater_max_W"])  # fmt: skip
+    for d in trips:
+        ok = inside_sensor(d["cabin"])
+        logged = nodes_path(d, nodes_fit, share)
+        model = nodes_path(d, nodes_fit, share, controller=ctrl)
+        mean_heater = float(np.mean(d["heater_W"]))
+        rows.append({
+            "trip": d["name"],
+            "cabin_rmse_logged_C": rmse(logged[0][ok], d["cabin"][ok]),
+            "core_rmse_logged_C": rmse(logged[2], d["core"]),
+            "cabin_rmse_model_C": rmse(model[0][ok], d["cabin"][ok]),
+            "core_rmse_model_C": rmse(model[2], d["core"]),
+            "heater_rmse_pct_of_mean": 100 * rmse(model[3], d["heater_W"]) / mean_heater,
+            "heater_energy_error_pct": 100 * (np.sum(model[3]) - np.sum(d["heater_W"]))
+            / np.sum(d["heater_W"]),
+        })  # fmt: skip
+    return rows
+
+
+# ------------------------------------------------------------------------------------------
 # 1, 4 through the package (the pack model with R(T) is the package's)
 # ------------------------------------------------------------------------------------------
 FRACTION_GRID = np.round(np.arange(0.0, 0.2001, 0.01), 3)
@@ -583,6 +763,10 @@ def main(argv=None) -> None:
         help="bootstrap replicates of the heater loop's fit (about 8 s each)",
     )  # fmt: skip
     ap.add_argument(
+        "--nodes-boot", type=int, default=20,
+        help="bootstrap replicates of the interior mass's fit (step 7, about 20 s each)",
+    )  # fmt: skip
+    ap.add_argument(
         "--loop-cabin-free", action="store_true",
         help="refit the cabin's capacity, conductance and gain with the heater loop too",
     )  # fmt: skip
@@ -645,7 +829,47 @@ def main(argv=None) -> None:
     for k, v in loop_fit.items():
         lo, hi = loop_intervals[k]
         print(f"{k:30s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]")
-    report = {
+    # 7. the cabin's interior mass (hvac.interior_*): three nodes on the winter fit trips, and
+    # the same refit with the interior off (two nodes), intervals from the same bootstrap over
+    # trips
+    report = {}
+    for tag, interior in (("interior", True), ("interior_off", False)):
+        nodes_fit = fit_nodes_all(winter, fit, loop_fit, interior)
+        rng = np.random.default_rng(args.seed + 2)
+        nodes_boots = []
+        for _ in range(args.nodes_boot):
+            w = [winter[i] for i in rng.integers(0, len(winter), len(winter))]
+            nodes_boots.append(fit_nodes_all(w, fit, loop_fit, interior))
+        nodes_intervals = bootstrap_intervals(nodes_fit, nodes_boots)
+        print(f"\n{tag} (step 7, every cabin and loop constant refitted):")
+        for k, v in nodes_fit.items():
+            if not interior and k in INTERIOR_KEYS:
+                continue
+            lo, hi = nodes_intervals[k]
+            at_bound = ""
+            if k in NODES_KEYS:
+                i = NODES_KEYS.index(k)
+                low, high = NODES_LOW[i] * NODES_SCALE[i], NODES_HIGH[i] * NODES_SCALE[i]
+                if v <= low * 1.001 or v >= high * 0.999:
+                    at_bound = "  (at its bound)"
+            print(f"{k:30s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]{at_bound}")
+        if not interior:
+            summer_fit, summer_intervals = summer_refit(summer, nodes_fit, args.boot, args.seed + 3)
+            print("  with this cabin, step 3 again on the summer fit trips:")
+            for k, v in summer_fit.items():
+                lo, hi = summer_intervals[k]
+                print(f"  {k:28s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]")
+            report |= {"interior_off_summer": summer_fit,
+                       "interior_off_summer_interval_95": summer_intervals}  # fmt: skip
+        report |= {
+            tag: nodes_fit,
+            f"{tag}_interval_95": nodes_intervals,
+            f"{tag}_winter_fit": evaluate_nodes(fit, nodes_fit, winter),
+            f"{tag}_winter_validation": evaluate_nodes(
+                fit, nodes_fit, [trips[t] for t in WINTER_VAL]
+            ),
+        }
+    report |= {
         "heater_loop": loop_fit,
         "heater_loop_interval_95": loop_intervals,
         "heater_loop_winter_fit": evaluate_loop(fit, loop_fit, winter),
@@ -662,7 +886,9 @@ def main(argv=None) -> None:
         "summer_validation": evaluate(fit, [trips[t] for t in SUMMER_VAL], winter=False),
     }
     for part in ("winter_fit", "winter_validation", "summer_fit", "summer_validation",
-                 "heater_loop_winter_fit", "heater_loop_winter_validation"):  # fmt: skip
+                 "heater_loop_winter_fit", "heater_loop_winter_validation",
+                 "interior_winter_fit", "interior_winter_validation",
+                 "interior_off_winter_fit", "interior_off_winter_validation"):  # fmt: skip
         print(f"\n{part}:")
         for r in report[part]:
             cells = (f"{k}={v:.3f}" if isinstance(v, float) else v for k, v in r.items())
