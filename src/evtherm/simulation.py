@@ -224,9 +224,7 @@ def simulate(
     # the parameter set's vectors (kept on it, read-only to the loop); a copy only for the
     # options of a charge, which the loop reads among them
     scalars = pack_scalars(params, copy=False)
-    if charge_voltage_max_V is not None or soc_target_pct is not None:
-        scalars = scalars.copy()
-    elif charge_cutoff_current_A is not None:
+    if (charge_voltage_max_V, soc_target_pct, charge_cutoff_current_A) != (None, None, None):
         scalars = scalars.copy()
     if charge_voltage_max_V is not None:
         scalars[L.P_V_MAX] = float(charge_voltage_max_V)
