@@ -227,3 +227,15 @@ def test_limit_warnings_from_the_loops_sums_equal_those_from_the_rows(jit):
             assert a == b, (n, last)
             if last is not None:
                 assert len(a) == 1
+
+
+def test_run_options_do_not_leak_into_the_parameter_sets_vectors():
+    """simulate() hands the loop the parameter set's kept vectors without a copy; the charge
+    options that the loop reads among them copy them first, so a later run is unchanged."""
+    params = load_params("nissan-leaf-2013")
+    before = simulate("udds", params, jit=True).summary
+    kept = L.pack_scalars(params)
+    simulate("udds", params, jit=True, soc_target_pct=30.0, charge_voltage_max_V=390.0,
+             charge_cutoff_current_A=2.0)  # fmt: skip
+    np.testing.assert_array_equal(L.pack_scalars(params, copy=False), kept)
+    assert simulate("udds", params, jit=True).summary == before
