@@ -5,21 +5,25 @@ asked for every row, an independent sum of magnitudes, and the guard's own verdi
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 import pytest
 
-from evtherm import Cycle, load_cycle, load_params, simulate, simulation
+from datapaths import CYCLES_DIR, require
+from evtherm import Cycle, load_params, simulate, simulation
+from evtherm.cycles import read_cycle_file
 from evtherm.engine import arrays
 from evtherm.engine import compile as engine_compile
 from evtherm.engine import layout as L
 
 
+@functools.cache
 def _cases():
     leaf = load_params("nissan-leaf-2013")
     i3 = load_params("bmw-i3-60ah")
-    udds = load_cycle("udds")
+    udds = read_cycle_file(require(CYCLES_DIR / "udds.csv"))
     t = np.arange(0.0, 900.0)
     v = np.clip(12.0 + 8.0 * np.sin(t / 40.0), 0.0, None)
     heated = Cycle(t, v, name="heat channel", heat_W=200.0 + 150.0 * np.cos(t / 60.0))
@@ -60,14 +64,24 @@ def _cases():
     }
 
 
-CASES = _cases()
+CASE_NAMES = [
+    "paper (lean version)",
+    "default Leaf, cold (responses, limits)",
+    "Leaf with a BTMS heater (thermostat)",
+    "i3, cabin and heater loop",
+    "i3, cabin, loop and interior mass",
+    "i3, lumped cabin (loop NaN)",
+    "a drive's heat channel, no cabin",
+]
 
 
-@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("case", CASE_NAMES)
 def test_filled_rows_equal_the_rows_the_loop_writes(case, monkeypatch):
     """Every column of the time series, the derived ones included, is the same whether the
     loop writes every row or only the varying ones and the rest is filled in."""
-    cycle, params, options = CASES[case]
+    cases = _cases()
+    assert sorted(cases) == sorted(CASE_NAMES)
+    cycle, params, options = cases[case]
     varying = simulate(cycle, params, jit=True, **options)
     a = varying.timeseries  # built (and filled in) now, before the patch below
     monkeypatch.setattr(simulation, "_WRITE_ROWS", L.ROWS_EVERY)
@@ -233,9 +247,11 @@ def test_run_options_do_not_leak_into_the_parameter_sets_vectors():
     """simulate() hands the loop the parameter set's kept vectors without a copy; the charge
     options that the loop reads among them copy them first, so a later run is unchanged."""
     params = load_params("nissan-leaf-2013")
-    before = simulate("udds", params, jit=True).summary
+    t = np.arange(0.0, 600.0)
+    drive = Cycle(t, np.clip(14.0 + 10.0 * np.sin(t / 30.0), 0.0, None), name="wave")
+    before = simulate(drive, params, jit=True).summary
     kept = L.pack_scalars(params)
-    simulate("udds", params, jit=True, soc_target_pct=30.0, charge_voltage_max_V=390.0,
+    simulate(drive, params, jit=True, soc_target_pct=30.0, charge_voltage_max_V=390.0,
              charge_cutoff_current_A=2.0)  # fmt: skip
     np.testing.assert_array_equal(L.pack_scalars(params, copy=False), kept)
-    assert simulate("udds", params, jit=True).summary == before
+    assert simulate(drive, params, jit=True).summary == before
