@@ -148,7 +148,17 @@ def pack_params(params_list: Sequence[Params | str]) -> PackedParams:
     -------
     PackedParams
     """
-    plist = [p if isinstance(p, Params) else load_params(p) for p in params_list]
+    # a name given many times (a preset for every run) is loaded once: one immutable set,
+    # whose packed vectors and tables are then computed once too
+    loaded: dict[str, Params] = {}
+    plist = []
+    for p in params_list:
+        if not isinstance(p, Params):
+            key = str(p)
+            if key not in loaded:
+                loaded[key] = load_params(p)
+            p = loaded[key]
+        plist.append(p)
     if not plist:
         raise InputError("simulate_batch: expected at least one parameter set")
     tables = [ocv_table(p) for p in plist]
