@@ -71,6 +71,7 @@ LAYOUT = "src/evtherm/engine/layout.py"
 SIM = "src/evtherm/simulation.py"
 THERMAL = "src/evtherm/thermal.py"
 VEHICLE = "src/evtherm/vehicle.py"
+ARRAYS = "src/evtherm/engine/arrays.py"
 POWERTRAIN = "src/evtherm/powertrain.py"
 BATTERY = "src/evtherm/battery.py"
 IDENT = "src/evtherm/identify/thermal.py"
@@ -331,10 +332,9 @@ MUTANTS = [
       "Arrhenius reference with 273.15 (run constants)"),
     m("R35", "responses", STEP, "    a2 = 1.0 / 24.0 + r * (1.0 / 120.0)\n",
       "    a2 = 1.0 / 25.0 + r * (1.0 / 120.0)\n", "exp_small: wrong Taylor coefficient"),
-    m("R36", "responses", STEP,
-      "    factor = (65536.0 if positive else 1.52587890625e-05) if b else 1.0\n",
-      "    factor = (65535.0 if positive else 1.52587890625e-05) if b else 1.0\n",
-      "exp_small: wrong 2^16 scale"),
+    m("R36", "responses", STEP, "    return p * two_to(k)\n",
+      "    return p * two_to(k) * (1.0 - 1.52587890625e-05)\n",
+      "exp_small: the scale 2^k off by 2^-16 relative"),
     m("R37", "responses", STEP,
       "            u_oc, temperature, c[K_OCV_SLOPE * stride + lane], c[K_T_REF * stride + lane]\n",
       "            u_oc, ambient, c[K_OCV_SLOPE * stride + lane], c[K_T_REF * stride + lane]\n",
@@ -591,10 +591,11 @@ MUTANTS = [
     # --- the heater's coolant loop (issue 12, hvac.heater_loop) -----------------------------
     m("L01", "loop", STEP, "                    c[K_SUPPLY_MAX * stride + lane])  # fmt: skip\n",
       "                    1.0e9)  # fmt: skip\n", "loop: supply temperature not capped"),
-    m("L02", "loop", STEP, "    heater = tracking if want > 0.0 else 0.0\n",
-      "    heater = tracking\n", "loop: the heater tracks the supply with no heating demand"),
-    m("L03", "loop", STEP, "    pack_share = c[K_TO_PACK * stride + lane] * heater\n",
-      "    pack_share = 0.0 * heater\n", "loop: the heater's pack share lost"),
+    m("L02", "loop", STEP, "    return core, (tracking if want > 0.0 else 0.0)\n",
+      "    return core, tracking\n", "loop: the heater tracks the supply with no heating demand"),
+    m("L03", "loop", STEP,
+      "    pack_share = c[K_TO_PACK * stride + lane] * heater\n    into_loop = ",
+      "    pack_share = 0.0 * heater\n    into_loop = ", "loop: the heater's pack share lost"),
     m("L04", "loop", STEP, "    alpha = p2 - beta * l2\n", "    alpha = p2\n",
       "loop: Newton's form without its -beta l2 term (not the exact step)"),
     m("L05", "loop", STEP, "    beta = divided if distinct else 0.5\n", "    beta = 0.0\n",
@@ -655,16 +656,35 @@ MUTANTS = [
       "        return self.interior_heat_capacity_J_K > 0.0 or self.interior_conductance_W_K > 0.0\n",
       "params: the interior on with one of its constants zero"),
     # --- the interval rows (vehicle.step_motion; the online stepper's interval row) ----------
-    m("S01", "motion", VEHICLE, "    speed[:-1] = 0.5 * (v[:-1] + v[1:])\n",
-      "    speed[:-1] = v[:-1]\n", "interval row at the left sample's speed, not the mean"),
-    m("S02", "motion", VEHICLE, "    speed[:-1] = 0.5 * (v[:-1] + v[1:])\n",
-      "    speed[:-1] = v[1:]\n", "interval row at the right sample's speed"),
-    m("S03", "motion", VEHICLE, "    accel[:-1] = np.diff(v) / np.diff(t)\n",
-      "    accel[1:] = np.diff(v) / np.diff(t)\n",
-      "interval row with the previous interval's acceleration"),
-    m("S04", "motion", VEHICLE, "    speed = v.copy()\n    accel = np.zeros_like(v)\n",
-      "    speed = np.zeros_like(v)\n    accel = np.zeros_like(v)\n",
-      "the last row (held over nothing) at speed 0, not V_n"),
+    # the interval rows are written twice, NumPy (vehicle.step_motion, the batch's drives) and
+    # compiled (engine.arrays.motion_rows, simulate's): each mutant changes both alike, so that
+    # only the independent references can kill it
+    m("S01", "motion", VEHICLE,
+      "        np.add(v[:-1], v[1:], out=speed[:-1])\n"
+      "        np.multiply(speed[:-1], 0.5, out=speed[:-1])\n",
+      "        speed[:-1] = v[:-1]\n", "interval row at the left sample's speed, not the mean",
+      (ARRAYS, "            speed_row[j] = 0.5 * (speed_mps[j] + speed_mps[j + 1])\n",
+       "            speed_row[j] = speed_mps[j]\n")),
+    m("S02", "motion", VEHICLE,
+      "        np.add(v[:-1], v[1:], out=speed[:-1])\n"
+      "        np.multiply(speed[:-1], 0.5, out=speed[:-1])\n",
+      "        speed[:-1] = v[1:]\n", "interval row at the right sample's speed",
+      (ARRAYS, "            speed_row[j] = 0.5 * (speed_mps[j] + speed_mps[j + 1])\n",
+       "            speed_row[j] = speed_mps[j + 1]\n")),
+    m("S03", "motion", VEHICLE,
+      "        np.subtract(v[1:], v[:-1], out=accel[:-1])\n"
+      "        np.divide(accel[:-1], t[1:] - t[:-1], out=accel[:-1])\n"
+      "        accel[-1] = 0.0\n",
+      "        accel[1:] = np.diff(v) / np.diff(t)\n        accel[0] = 0.0\n",
+      "interval row with the previous interval's acceleration",
+      (ARRAYS,
+       "            accel[j] = (speed_mps[j + 1] - speed_mps[j]) / (time_s[j + 1] - time_s[j])\n"
+       "        speed_row[n - 1] = speed_mps[n - 1]\n        accel[n - 1] = 0.0\n",
+       "            accel[j + 1] = (speed_mps[j + 1] - speed_mps[j]) / (time_s[j + 1] - time_s[j])\n"
+       "        speed_row[n - 1] = speed_mps[n - 1]\n        accel[0] = 0.0\n")),
+    m("S04", "motion", VEHICLE, "        speed[-1] = v[-1]\n", "        speed[-1] = 0.0\n",
+      "the last row (held over nothing) at speed 0, not V_n",
+      (ARRAYS, "        speed_row[n - 1] = speed_mps[n - 1]\n", "        speed_row[n - 1] = 0.0\n")),
     m("S05", "motion", VEHICLE, "    if not interval:\n        return v, acceleration_backward(t, v)\n",
       "    if True:\n        return v, acceleration_backward(t, v)\n",
       "vehicle.interval_speed ignored (always the paper's rows)"),

@@ -262,7 +262,8 @@ STEP_FUNCTIONS = (
     "current_at_power", "limit_current", "within_limits", "below_cutoff", "responsive_terms",
     # the cabin and its climate control (issue 12)
     "hvac_cop", "cabin_terms", "cabin_eta", "cabin_phi", "cabin_step",
-    "cabin_demand", "hvac_power", "loop_terms", "loop_phi", "loop_step",
+    "cabin_demand", "heater_direct", "loop_heater", "hvac_power", "loop_terms", "loop_phi",
+    "loop_step",
     "nodes_terms", "mul3", "nodes_phi", "nodes_step",
 )  # fmt: skip
 #: ``nodes_phi``: the scaled matrix's norm bound and the Taylor terms of ``phi`` at it (the
@@ -769,18 +770,45 @@ def hvac_cop(ambient_C, cop_ref, cop_per_K, reference_C):
     return cop_ref + cop_per_K * (t - reference_C)
 
 
-def cabin_demand(c, stride, lane, cabin_C, ambient_C):
+def cabin_demand(c, stride, lane, cabin_C, ambient_C, to_interior):
     """``(Q [W], Q_c [W])``: the heat the controller asks into the cabin,
-    ``Q = UA (T_cab - T_amb) - gains + C/tau (T_set - T_cab)``, and the A/C's share of it,
-    ``Q_c = min(max(-Q, 0), Q_c,max)`` (heat removed). Used by :func:`cabin_terms` and
-    :func:`loop_terms`."""
+    ``Q = UA (T_cab - T_amb) - gains + C/tau (T_set - T_cab) + g (T_cab - T_int)``
+    (``to_interior``, the loss to the interior mass: 0 without it, which adds nothing), and
+    the A/C's share of it, ``Q_c = min(max(-Q, 0), Q_c,max)`` (heat removed). Used by
+    :func:`cabin_terms`, :func:`loop_terms` and :func:`nodes_terms`."""
     want = (
         c[K_CAB_UA * stride + lane] * (cabin_C - ambient_C)
         - c[K_CAB_GAINS * stride + lane]
         + c[K_CAB_C_OVER_TAU * stride + lane] * (c[K_CAB_SETPOINT * stride + lane] - cabin_C)
+        + to_interior
     )
     cooler = min_of(max_of(-want, 0.0), c[K_AC_MAX * stride + lane])
     return want, cooler
+
+
+def heater_direct(c, stride, lane, want):
+    """The PTC heater without the coolant loop [W]: ``Q_h = min(max(Q, 0)/(1 - f), Q_h,max)``
+    (the cabin gets ``(1 - f) Q_h``). Used by :func:`cabin_terms` and :func:`nodes_terms`."""
+    # min_of/max_of: Python's min/max as selects (the lock-step lanes vectorise them)
+    return min_of(
+        max_of(want, 0.0) * c[K_INV_CAB_SHARE * stride + lane], c[K_HEATER_MAX * stride + lane]
+    )
+
+
+def loop_heater(c, stride, lane, want, cabin_C, loop_C):
+    """``(core [W], Q_h [W])`` with the heater's coolant loop: the heater core's heat into
+    the cabin ``k (T_loop - T_cab)``, and the heater tracking the supply temperature of the
+    demand, ``T_sup = min(T_cab + max(Q, 0)/k, T_sup,max)``, ``Q_h = min(max(k (T_loop -
+    T_cab) + C_loop/tau_loop (T_sup - T_loop), 0)/(1 - f), Q_h,max)`` while ``Q > 0``, else 0.
+    Used by :func:`loop_terms` and :func:`nodes_terms`."""
+    supply = min_of(cabin_C + max_of(want, 0.0) * c[K_INV_CORE_UA * stride + lane],
+                    c[K_SUPPLY_MAX * stride + lane])  # fmt: skip
+    core = c[K_CORE_UA * stride + lane] * (loop_C - cabin_C)
+    ask = core + c[K_LOOP_C_OVER_TAU * stride + lane] * (supply - loop_C)
+    tracking = min_of(
+        max_of(ask, 0.0) * c[K_INV_CAB_SHARE * stride + lane], c[K_HEATER_MAX * stride + lane]
+    )
+    return core, (tracking if want > 0.0 else 0.0)
 
 
 def hvac_power(c, stride, lane, heater, cooler, ambient_C):
@@ -809,11 +837,8 @@ def cabin_terms(c, stride, lane, cabin_C, ambient_C):
     """
     ua = c[K_CAB_UA * stride + lane]
     gains = c[K_CAB_GAINS * stride + lane]
-    want, cooler = cabin_demand(c, stride, lane, cabin_C, ambient_C)
-    # min_of/max_of: Python's min/max as selects (the lock-step lanes vectorise them)
-    heater = min_of(
-        max_of(want, 0.0) * c[K_INV_CAB_SHARE * stride + lane], c[K_HEATER_MAX * stride + lane]
-    )
+    want, cooler = cabin_demand(c, stride, lane, cabin_C, ambient_C, 0.0)
+    heater = heater_direct(c, stride, lane, want)
     elec = hvac_power(c, stride, lane, heater, cooler, ambient_C)
     to_pack = c[K_TO_PACK * stride + lane] * heater
     into_cabin = c[K_CAB_SHARE * stride + lane] * heater - cooler
@@ -856,16 +881,8 @@ def loop_terms(c, stride, lane, cabin_C, loop_C, ambient_C):
     rate_loop [K/s])``, the rates ``dT/dt`` of the two nodes at ``t_j``.
     Twin: :func:`evtherm.cabin.loop_controller`.
     """
-    want, cooler = cabin_demand(c, stride, lane, cabin_C, ambient_C)
-    k = c[K_CORE_UA * stride + lane]
-    supply = min_of(cabin_C + max_of(want, 0.0) * c[K_INV_CORE_UA * stride + lane],
-                    c[K_SUPPLY_MAX * stride + lane])  # fmt: skip
-    core = k * (loop_C - cabin_C)
-    ask = core + c[K_LOOP_C_OVER_TAU * stride + lane] * (supply - loop_C)
-    tracking = min_of(
-        max_of(ask, 0.0) * c[K_INV_CAB_SHARE * stride + lane], c[K_HEATER_MAX * stride + lane]
-    )
-    heater = tracking if want > 0.0 else 0.0
+    want, cooler = cabin_demand(c, stride, lane, cabin_C, ambient_C, 0.0)
+    core, heater = loop_heater(c, stride, lane, want, cabin_C, loop_C)
     elec = hvac_power(c, stride, lane, heater, cooler, ambient_C)
     pack_share = c[K_TO_PACK * stride + lane] * heater
     into_loop = c[K_CAB_SHARE * stride + lane] * heater
@@ -939,26 +956,11 @@ def nodes_terms(c, stride, lane, cabin_C, interior_C, loop_C, ambient_C):
     rate_loop)`` [K/s] at ``t_j``. Twin: :func:`evtherm.cabin.nodes_controller`.
     """
     to_interior = c[K_INT_UA * stride + lane] * (cabin_C - interior_C)
-    want = (
-        c[K_CAB_UA * stride + lane] * (cabin_C - ambient_C)
-        - c[K_CAB_GAINS * stride + lane]
-        + c[K_CAB_C_OVER_TAU * stride + lane] * (c[K_CAB_SETPOINT * stride + lane] - cabin_C)
-        + to_interior
-    )
-    cooler = min_of(max_of(-want, 0.0), c[K_AC_MAX * stride + lane])
-    heating = max_of(want, 0.0)
-    inv_share = c[K_INV_CAB_SHARE * stride + lane]
-    heater_max = c[K_HEATER_MAX * stride + lane]
+    want, cooler = cabin_demand(c, stride, lane, cabin_C, ambient_C, to_interior)
     # without the loop: the heater's share straight into the air
-    direct = min_of(heating * inv_share, heater_max)
+    direct = heater_direct(c, stride, lane, want)
     # with it: the heater tracks the supply temperature of the demand
-    k = c[K_CORE_UA * stride + lane]
-    supply = min_of(cabin_C + heating * c[K_INV_CORE_UA * stride + lane],
-                    c[K_SUPPLY_MAX * stride + lane])  # fmt: skip
-    core = k * (loop_C - cabin_C)
-    ask = core + c[K_LOOP_C_OVER_TAU * stride + lane] * (supply - loop_C)
-    tracking = min_of(max_of(ask, 0.0) * inv_share, heater_max)
-    tracking = tracking if want > 0.0 else 0.0
+    core, tracking = loop_heater(c, stride, lane, want, cabin_C, loop_C)
     loop_on = c[K_LOOP * stride + lane] != 0.0
     heater = tracking if loop_on else direct
     share = c[K_CAB_SHARE * stride + lane] * heater
