@@ -57,16 +57,42 @@ def ac_cop(hvac: HvacParams, ambient_C: ArrayLike) -> np.ndarray:
     return cop(ambient_C, hvac.ac_cop_at_25C, hvac.ac_cop_per_K, 25.0)
 
 
-def _demand_and_cooler(hvac: HvacParams, cabin: np.ndarray, ambient: np.ndarray):
-    """The cabin's heat demand ``Q = UA (T_cab - T_amb) - gains + C_cab/tau (T_set - T_cab)``
-    [W] (heating when positive) and the A/C's heat ``min(max(-Q, 0), Q_c,max)``: the one
-    controller of :func:`controller` and :func:`loop_controller`."""
+def _demand_and_cooler(hvac: HvacParams, cabin: np.ndarray, ambient: np.ndarray, to_interior=0.0):
+    """The cabin's heat demand ``Q = UA (T_cab - T_amb) - gains + C_cab/tau (T_set - T_cab)
+    + g (T_cab - T_int)`` [W] (heating when positive; ``to_interior``, the loss to the interior
+    mass, 0 without it) and the A/C's heat ``min(max(-Q, 0), Q_c,max)``: the one controller of
+    :func:`controller`, :func:`loop_controller` and :func:`nodes_controller`."""
     want = (
         hvac.cabin_conductance_W_K * (cabin - ambient)
         - (hvac.solar_gain_W + hvac.internal_gain_W)
         + hvac.cabin_heat_capacity_J_K / hvac.control_time_constant_s * (hvac.setpoint_C - cabin)
+        + to_interior
     )
     return want, np.minimum(np.maximum(-want, 0.0), hvac.ac_max_W)
+
+
+def _per_heater_W(hvac: HvacParams) -> float:
+    """Heater heat per W that stays in the car, ``1/(1 - f)`` (0 when all goes to the pack)."""
+    f = hvac.heater_to_pack_fraction
+    return 1.0 / (1.0 - f) if f < 1.0 else 0.0
+
+
+def _direct_heater(hvac: HvacParams, want: np.ndarray) -> np.ndarray:
+    """The heater without the loop: ``min(max(Q, 0)/(1 - f), Q_h,max)`` [W]."""
+    return np.minimum(np.maximum(want, 0.0) * _per_heater_W(hvac), hvac.heater_max_W)
+
+
+def _loop_heater(hvac: HvacParams, want, cabin, loop):
+    """``(supply_C, core_W, heater_W)`` with the loop: the supply temperature of the demand
+    ``min(T_cab + max(Q, 0)/k, T_sup,max)``, the core's heat into the cabin ``k (T_loop -
+    T_cab)`` and the heater tracking the supply while ``Q > 0``."""
+    k, c_loop = hvac.heater_core_conductance_W_K, hvac.loop_heat_capacity_J_K
+    supply = np.minimum(cabin + np.maximum(want, 0.0) / k, hvac.loop_supply_max_C)
+    core = k * (loop - cabin)
+    ask = core + c_loop / hvac.loop_time_constant_s * (supply - loop)
+    heater = np.where(want > 0.0, np.minimum(np.maximum(ask, 0.0) * _per_heater_W(hvac),
+                                             hvac.heater_max_W), 0.0)  # fmt: skip
+    return supply, core, heater
 
 
 def controller(hvac: HvacParams, cabin_C: ArrayLike, ambient_C: ArrayLike) -> dict:
@@ -86,8 +112,7 @@ def controller(hvac: HvacParams, cabin_C: ArrayLike, ambient_C: ArrayLike) -> di
     gains = hvac.solar_gain_W + hvac.internal_gain_W
     f = hvac.heater_to_pack_fraction
     want, cooler = _demand_and_cooler(hvac, cabin, ambient)
-    inv_share = 1.0 / (1.0 - f) if f < 1.0 else 0.0
-    heater = np.minimum(np.maximum(want, 0.0) * inv_share, hvac.heater_max_W)
+    heater = _direct_heater(hvac, want)
     electrical = heater / heater_cop(hvac, ambient) + cooler / ac_cop(hvac, ambient)
     to_cabin = (1.0 - f) * heater - cooler
     return {
@@ -126,16 +151,11 @@ def loop_controller(
     loop = np.asarray(loop_C, dtype=float)
     ambient = np.asarray(ambient_C, dtype=float)
     ua, c_cab = hvac.cabin_conductance_W_K, hvac.cabin_heat_capacity_J_K
-    k, c_loop = hvac.heater_core_conductance_W_K, hvac.loop_heat_capacity_J_K
+    c_loop = hvac.loop_heat_capacity_J_K
     gains = hvac.solar_gain_W + hvac.internal_gain_W
     f = hvac.heater_to_pack_fraction
     want, cooler = _demand_and_cooler(hvac, cabin, ambient)
-    supply = np.minimum(cabin + np.maximum(want, 0.0) / k, hvac.loop_supply_max_C)
-    core = k * (loop - cabin)
-    ask = core + c_loop / hvac.loop_time_constant_s * (supply - loop)
-    per_loop_W = 1.0 / (1.0 - f) if f < 1.0 else 0.0  # heater heat per W into the loop
-    heater = np.where(want > 0.0, np.minimum(np.maximum(ask, 0.0) * per_loop_W,
-                                             hvac.heater_max_W), 0.0)  # fmt: skip
+    supply, core, heater = _loop_heater(hvac, want, cabin, loop)
     electrical = cooler / ac_cop(hvac, ambient) + heater / heater_cop(hvac, ambient)
     return {
         "heater_W": heater,
@@ -203,25 +223,15 @@ def nodes_controller(
     g, c_int = hvac.interior_conductance_W_K, hvac.interior_heat_capacity_J_K
     gains = hvac.solar_gain_W + hvac.internal_gain_W
     f = hvac.heater_to_pack_fraction
-    per_W = 1.0 / (1.0 - f) if f < 1.0 else 0.0  # heater heat per W that stays in the car
     to_interior = g * (cabin - interior)
-    want = (
-        ua * (cabin - ambient) - gains
-        + c_cab / hvac.control_time_constant_s * (hvac.setpoint_C - cabin) + to_interior
-    )  # fmt: skip
-    cooler = np.minimum(np.maximum(-want, 0.0), hvac.ac_max_W)
+    want, cooler = _demand_and_cooler(hvac, cabin, ambient, to_interior)
     if hvac.heater_loop:
         loop = np.asarray(loop_C, dtype=float)
-        k, c_loop = hvac.heater_core_conductance_W_K, hvac.loop_heat_capacity_J_K
-        supply = np.minimum(cabin + np.maximum(want, 0.0) / k, hvac.loop_supply_max_C)
-        core = k * (loop - cabin)
-        ask = core + c_loop / hvac.loop_time_constant_s * (supply - loop)
-        heater = np.where(want > 0.0, np.minimum(np.maximum(ask, 0.0) * per_W,
-                                                 hvac.heater_max_W), 0.0)  # fmt: skip
+        _, core, heater = _loop_heater(hvac, want, cabin, loop)
         into_air = core
-        rate_loop = ((1.0 - f) * heater - core) / c_loop
+        rate_loop = ((1.0 - f) * heater - core) / hvac.loop_heat_capacity_J_K
     else:
-        heater = np.minimum(np.maximum(want, 0.0) * per_W, hvac.heater_max_W)
+        heater = _direct_heater(hvac, want)
         into_air = (1.0 - f) * heater
         rate_loop = np.zeros_like(cabin)
     electrical = cooler / ac_cop(hvac, ambient) + heater / heater_cop(hvac, ambient)
