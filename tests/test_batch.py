@@ -380,3 +380,25 @@ def test_the_batch_fills_the_rows_a_run_keeps_constant():
                 assert np.isnan(hist[name][r]).all(), (name, r)
         written = name not in ("hvac_power_W", "hvac_heat_W", "heat_to_pack_W")
         assert np.isnan(hist[name][1]).all() == written, name
+
+
+def test_sets_sharing_their_battery_store_one_voltage_table():
+    """Sets derived without a battery key share their battery group and so its OCV table: the
+    packed batch stores it once, and every set's bounds point at it; a set with another
+    battery gets its own."""
+    from evtherm import load_params
+    from evtherm.engine import layout as L
+
+    base = load_params("nissan-leaf-2013")
+    sets = [base.with_values({"thermal.conductance_W_K": 10.0 + k}) for k in range(5)]
+    other = base.with_values({"battery.resistance_ohm": 0.2})
+    packed = pack_params([*sets, other, sets[0]])
+    table = L.ocv_table(base)
+    assert table.size > 1
+    assert packed.ocv_all.size == 2 * table.size
+    for i in (0, 1, 2, 3, 4, 6):
+        a, b = packed.ocv_bounds[i]
+        np.testing.assert_array_equal(packed.ocv_all[a:b], table)
+        assert (a, b) == (0, table.size)
+    a, b = packed.ocv_bounds[5]
+    np.testing.assert_array_equal(packed.ocv_all[a:b], L.ocv_table(other))

@@ -161,9 +161,17 @@ def pack_params(params_list: Sequence[Params | str]) -> PackedParams:
         plist.append(p)
     if not plist:
         raise InputError("simulate_batch: expected at least one parameter set")
-    tables = [ocv_table(p) for p in plist]
-    offsets = np.concatenate([[0], np.cumsum([t.size for t in tables])]).astype(np.int64)
-    bounds = np.ascontiguousarray(np.stack([offsets[:-1], offsets[1:]], axis=1))
+    # each table once: sets that share their battery group share its table (ocv_table)
+    tables, first_of, bounds = [], {}, np.empty((len(plist), 2), dtype=np.int64)
+    end = 0
+    for i, p in enumerate(plist):
+        table = ocv_table(p)
+        start = first_of.get(id(table))
+        if start is None:
+            start = first_of[id(table)] = end
+            tables.append(table)
+            end += table.size
+        bounds[i] = start, start + table.size
     return PackedParams(
         plist,
         np.array([pack_scalars(p) for p in plist]),

@@ -451,9 +451,12 @@ OCV_TABLE_POINTS = 1001
 def ocv_table(params) -> np.ndarray:
     """The pack open-circuit voltage on a uniform SOC grid (one entry when constant).
 
-    Computed once per parameter set (the set is immutable) and kept on it.
+    Computed once per battery group and kept on it (the group is immutable, and the sets that
+    :meth:`evtherm.params.Params.with_values` derives without a battery key share it: a batch
+    of them stores one table, :func:`evtherm.batch.pack_params`).
     """
-    cached = params.__dict__.get("_ocv_table")
+    battery = params.battery
+    cached = battery.__dict__.get("_ocv_table")
     if cached is not None:
         return cached
     if params.battery.voltage_curve is None:
@@ -465,7 +468,7 @@ def ocv_table(params) -> np.ndarray:
         else:
             _, voltage = curve.table(OCV_TABLE_POINTS)
             table = np.ascontiguousarray(voltage, dtype=float)
-    object.__setattr__(params, "_ocv_table", table)
+    object.__setattr__(battery, "_ocv_table", table)
     return table
 
 
