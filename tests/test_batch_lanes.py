@@ -400,3 +400,37 @@ def test_lanes_with_cabins_equal_runs_to_the_bit(integrator):
     options = dict(integrator=integrator, soc0_pct=soc0[: len(short)], outputs="full")
     assert_identical(_run(short, drives, layout="lanes", **options),
                      _run(short, drives, layout="runs", **options))  # fmt: skip
+
+
+@pytest.mark.parametrize("jit", [False, True])
+def test_lanes_take_the_limits_for_a_block_when_one_lane_needs_them(jit):
+    """A block skips the BMS limits' roots at a step only when every active lane is within
+    them (``step.within_limits``), in plain Python and compiled: one lane with a binding charge limit among lanes without
+    limits must still be cut, in any lane of its block (lane 37, the last lane, lane 0 of a
+    part-filled block), while its neighbours and the standing-still rows take the skip."""
+    leaf = base_params()
+    limited = leaf.replace(**{**RESPONSES, "battery.charge_power_limit_W": 6000.0})
+    free = leaf.replace(
+        **{**RESPONSES, "battery.charge_power_limit_W": 0.0, "battery.discharge_power_limit_W": 0.0}
+    )
+    sets = [free, limited]
+    # hard braking from 100 km/h (regen well above 6 kW), standing still in between
+    drive = segments(
+        [(0, 100, 15), (100, 0, 8), (0, 0, 20), (0, 70, 10), (70, 0, 5), (0, 0, 10)], name="stops"
+    )
+    n_runs = 64 + 64 + 13  # two full blocks and a part-filled one
+    which = np.zeros(n_runs, dtype=np.int64)
+    which[[37, 127, 128]] = 1  # lane 37 of block 0, lane 63 of block 1, lane 0 of block 2
+    packed = pack_params(sets).take(which)
+    result = _run(
+        packed, pack_drives([drive]), layout="lanes", outputs="summary", soc0_pct=80.0, jit=jit
+    )
+    summary = result.summary
+    regen = summary["regen_limited_s"].to_numpy()
+    assert (regen[which == 1] > 0).all() and (regen[which == 0] == 0).all()
+    for k, params in enumerate(sets):
+        expected = simulate(drive, params, soc0_pct=80.0).summary
+        for name in ("soc_final_pct", "temperature_final_C", "energy_kWh", "charge_Ah",
+                     "regen_limited_s", "current_min_A", "current_max_A"):  # fmt: skip
+            got = summary[name].to_numpy()[which == k]
+            np.testing.assert_allclose(got, expected[name], rtol=1e-12, atol=1e-12, err_msg=name)

@@ -461,7 +461,12 @@ INLINE_MODULES = ("evtherm.engine.lanes",)
 #: row, too large for its threshold: a call per step with the row's 24 arguments and 14
 #: results through memory, and reference counts of the constants' array (docs/performance.md,
 #: "Session 5").
-INLINE_INTO: dict[str, tuple[str, ...]] = {"evtherm.engine.loop": ("row_at",)}
+#: ``row_at``'s three parts (:func:`.step.row_demand`, ``row_limits``, ``row_finish``, which
+#: the lanes call one loop each) are inlined into it alike, so that the loop's row is one
+#: piece of code as before the split.
+INLINE_INTO: dict[str, tuple[str, ...]] = {
+    "evtherm.engine.loop": ("row_at", "row_demand", "row_limits", "row_finish")
+}
 
 
 def _step_namespace(inline: bool = False) -> dict:
@@ -521,9 +526,14 @@ def _namespace(module, constants: dict | None = None, suffix: str = "") -> dict:
     for name, value in vars(module).items():
         if name in step.STEP_FUNCTIONS and value is getattr(step, name):
             ns[name] = steps[name]
-    for name in INLINE_INTO.get(module.__name__, ()):
+    inlined = INLINE_INTO.get(module.__name__, ())
+    if inlined:
+        # one namespace for the inlined functions, so that they inline into each other
+        inner = dict(steps)
         options = {"nogil": True, "error_model": "numpy", "inline": "always"}
-        ns[name] = numba.njit(**options)(_clone(getattr(step, name), steps))
+        for name in inlined:
+            inner[name] = numba.njit(**options)(_clone(getattr(step, name), inner))
+            ns[name] = inner[name]
     ns["prange"] = numba.prange
     ns["literally"] = numba.literally
     ns.update(constants or {})

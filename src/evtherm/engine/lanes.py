@@ -31,6 +31,7 @@ from .layout import (
     K_SOC_FLOOR,
     K_SOC_PER_AS,
     K_SOC_TARGET,
+    LIMIT_NONE,
     LIMIT_REGEN,
     LIMIT_TRACE_MISS,
     MODE_OFF,
@@ -125,12 +126,15 @@ from .step import (
     phi,
     phi_series,
     responsive_terms,
-    row_at,
+    row_demand,
+    row_finish,
+    row_limits,
     run_constants,
     segment_index,
     soc_factor_segment,
     soc_segment,
     temperature_step,
+    within_limits,
 )
 
 #: ``range`` in plain Python; :mod:`.compile` gives the compiled kernel ``numba.prange``.
@@ -168,8 +172,10 @@ LANES = 64
     L_INTERIOR, L_ROW_INTERIOR, L_NP00, L_NP01, L_NP02, L_NP10, L_NP11, L_NP12, L_NP20, L_NP21,
     L_NP22,
     L_RSOC_K, L_RSOC_F, L_RSOC_S, L_RSOC_LOW, L_RSOC_HIGH,
-) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 81) * LANES, LANES)  # fmt: skip
-N_LANE_ROWS = N_CONSTANTS + 81
+    L_UA_TOTAL, L_UA_SUM, L_FEASIBLE, L_R_BATT, L_R_HEAT, L_CHARGE_W, L_DISCHARGE_W,
+    L_CABIN_NEXT, L_LOOP_NEXT, L_INTERIOR_NEXT,
+) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 91) * LANES, LANES)  # fmt: skip
+N_LANE_ROWS = N_CONSTANTS + 91
 #: The ``cabin`` version of :func:`lanes_step`: no cabin, a cabin, a cabin with its heater loop
 #: in some lane (``hvac.heater_loop``).
 CABIN_NONE = 0
@@ -225,8 +231,10 @@ def lanes_step(
     n_active = 0
     n_big = 0
     n_segment = 0
+    # 1. the row to the current before the BMS limits (step.row_demand), and the cabin's step;
+    # what the next loops need is stored in the lane's rows (the state is not changed here)
+    n_limits = 0
     for k in range(LANES):
-        # every load of the lane, up front
         active = w[L_ACTIVE + k] != 0.0
         temperature = w[L_TEMPERATURE + k]
         soc = w[L_SOC + k]
@@ -241,36 +249,6 @@ def lanes_step(
             )  # fmt: skip
         else:
             u_curve = w[L_OCV_FIRST + k]
-        soc_floor = w[K_SOC_FLOOR * LANES + k]
-        soc_target = w[K_SOC_TARGET * LANES + k]
-        i_cutoff = w[K_I_CUTOFF * LANES + k]
-        soc_per_As = w[K_SOC_PER_AS * LANES + k]
-        charge_Ah = w[L_CHARGE + k]
-        energy_Wh = w[L_ENERGY + k]
-        soc_prev = w[L_SOC_PREV + k]
-        fallback = w[L_FALLBACK + k]
-        rows = w[L_ROWS + k]
-        infeasible_row = w[L_INFEASIBLE_ROW + k]
-        floor_row = w[L_FLOOR_ROW + k]
-        status = w[L_STATUS + k]
-        temp_max = w[L_TEMP_MAX + k]
-        temp_min = w[L_TEMP_MIN + k]
-        current_max = w[L_CURRENT_MAX + k]
-        current_min = w[L_CURRENT_MIN + k]
-        voltage_max = w[L_VOLTAGE_MAX + k]
-        voltage_min = w[L_VOLTAGE_MIN + k]
-        current_sq_sum = w[L_CURRENT_SQ_SUM + k]
-        eta_count = w[L_ETA_NEG_COUNT + k]
-        eta_row = w[L_ETA_NEG_ROW + k]
-        below_row = w[L_BELOW_ROW + k]
-        below_soc_prev = w[L_BELOW_SOC_PREV + k]
-        below_soc = w[L_BELOW_SOC + k]
-        btms_energy_J = w[L_BTMS_ENERGY + k]
-        trace_miss_s = w[L_TRACE_MISS + k]
-        regen_limited_s = w[L_REGEN_LIMITED + k]
-        cutoff_row = w[L_CUTOFF_ROW + k]
-        soc_max = w[L_SOC_MAX + k]
-        cutoff_V = w[K_CUTOFF_V * LANES + k]
         if lean:
             mode = float(MODE_OFF)
             ambient = ambient_channel if channel else own_ambient
@@ -313,27 +291,134 @@ def lanes_step(
             hvac_heat = hvac_heat_on if cabin_on else 0.0
             extra = extra_on if cabin_on else demand
             heat = heat_on if cabin_on else 0.0
+            # the cabin's step (step.cabin_step with its phi kept by lanes_block), taken by the
+            # last loop when the lane goes on
+            new_cabin = temperature_step(cabin_C, cab_tau, cab_eta, dt, w[L_CAB_PHI + k])
+            if cabin >= CABIN_LOOP:
+                loop_cabin, new_loop = loop_step(
+                    w, LANES, k, cabin_C, loop_C, rate_cab, rate_loop, dt, w[L_LOOP_ALPHA + k],
+                    w[L_LOOP_BETA + k],
+                )  # fmt: skip
+                new_cabin = loop_cabin if loop_on else new_cabin
+                if cabin == CABIN_NODES:
+                    nodes_cabin, new_interior, nodes_loop = nodes_step(
+                        cabin_C, interior_C, loop_C, n_cab, n_int, n_loop, dt, w[L_NP00 + k],
+                        w[L_NP01 + k], w[L_NP02 + k], w[L_NP10 + k], w[L_NP11 + k],
+                        w[L_NP12 + k], w[L_NP20 + k], w[L_NP21 + k], w[L_NP22 + k],
+                    )  # fmt: skip
+                    new_cabin = nodes_cabin if interior_on else new_cabin
+                    new_loop = nodes_loop if interior_on else new_loop
+                    w[L_INTERIOR_NEXT + k] = new_interior if interior_on else interior_C
+                w[L_LOOP_NEXT + k] = new_loop if loop_on else loop_C
+            w[L_CABIN_NEXT + k] = new_cabin
+            w[L_HVAC_ELEC + k] = hvac_elec
+            w[L_HEAT_TO_PACK + k] = heat
+            w[L_HVAC_HEAT + k] = hvac_heat
         else:
             extra = demand
-            heat = 0.0
 
         if lean:
             soc_f = 1.0
         else:
             # the resistance-SOC factor at the lane's table point (step.soc_segment, reloaded by
             # lanes_block when the SOC leaves its interval): the bits of step.soc_factor
-            soc_low = w[L_RSOC_LOW + k]
-            soc_high = w[L_RSOC_HIGH + k]
             soc_f = soc_factor_segment(
                 w, LANES, k, soc, w[L_RSOC_K + k], w[L_RSOC_F + k], w[L_RSOC_S + k]
             )
 
-        # the row: the one step of every run
-        (mode, btms_heat, btms_elec, force, current, feasible, cv_phase, voltage, tau, eta, u_oc,
-         r_factor, rho, limit) = row_at(
+        # the row to the current before the limits: the one step of every run
+        (mode, btms_heat, btms_elec, ua_total, ua_temp_sum, force, current, feasible, u_oc,
+         r_batt, r_heat, r_factor, rho, charge_W, discharge_W) = row_demand(
             w, LANES, k, mode, temperature, soc, u_curve, w[K_I0 * LANES + k], speed, accel,
-            sin_g, cos_g, wind, extra, ambient, pressure, btms, measured, use_measured,
-            not lean, resistive, not lean, heat, soc_f, False,
+            sin_g, cos_g, wind, extra, ambient, pressure, btms, not lean, resistive, not lean,
+            soc_f,
+        )  # fmt: skip
+        if not lean:
+            # an active lane the limits may cut (step.within_limits, as the one-run loop)
+            within = within_limits(current, u_oc, r_batt, charge_W, discharge_W)
+            n_limits += 0 if within | (active ^ True) else 1
+            w[L_CHARGE_W + k] = charge_W
+            w[L_DISCHARGE_W + k] = discharge_W
+            w[L_MODE + k] = mode
+        w[L_BTMS_HEAT + k] = btms_heat
+        w[L_BTMS_ELEC + k] = btms_elec
+        w[L_UA_TOTAL + k] = ua_total
+        w[L_UA_SUM + k] = ua_temp_sum
+        w[L_FORCE + k] = force
+        w[L_CURRENT + k] = current
+        w[L_FEASIBLE + k] = 1.0 if feasible else 0.0
+        w[L_OCV + k] = u_oc
+        w[L_R_BATT + k] = r_batt
+        w[L_R_HEAT + k] = r_heat
+        w[L_R_FACTOR + k] = r_factor
+        w[L_RHO + k] = rho
+
+    # 2. the BMS limits (step.row_limits), only when an active lane of the block may need them:
+    # where step.within_limits holds, row_limits returns the current unchanged with no limit,
+    # to the bit (and a measured current replaces the current and the limit in row_finish)
+    limited = False
+    if not lean:
+        if n_limits > 0 and not use_measured:
+            limited = True
+            for k in range(LANES):
+                current, feasible, limit = row_limits(
+                    w[L_CURRENT + k], w[L_FEASIBLE + k] != 0.0, w[L_OCV + k], w[L_R_BATT + k],
+                    w[L_CHARGE_W + k], w[L_DISCHARGE_W + k], False,
+                )  # fmt: skip
+                w[L_CURRENT + k] = current
+                w[L_FEASIBLE + k] = 1.0 if feasible else 0.0
+                w[L_LIMIT + k] = limit
+
+    # 3. the rest of the row (step.row_finish), the summary, the stop tests and the step
+    for k in range(LANES):
+        # every load of the lane, up front
+        active = w[L_ACTIVE + k] != 0.0
+        temperature = w[L_TEMPERATURE + k]
+        soc = w[L_SOC + k]
+        if table:
+            pos_max = w[L_OCV_POS_MAX + k]
+            pos_k = w[L_OCV_POS_K + k]
+            pos = w[L_OCV_POS + k]
+        soc_floor = w[K_SOC_FLOOR * LANES + k]
+        soc_target = w[K_SOC_TARGET * LANES + k]
+        i_cutoff = w[K_I_CUTOFF * LANES + k]
+        soc_per_As = w[K_SOC_PER_AS * LANES + k]
+        charge_Ah = w[L_CHARGE + k]
+        energy_Wh = w[L_ENERGY + k]
+        soc_prev = w[L_SOC_PREV + k]
+        fallback = w[L_FALLBACK + k]
+        rows = w[L_ROWS + k]
+        infeasible_row = w[L_INFEASIBLE_ROW + k]
+        floor_row = w[L_FLOOR_ROW + k]
+        status = w[L_STATUS + k]
+        temp_max = w[L_TEMP_MAX + k]
+        temp_min = w[L_TEMP_MIN + k]
+        current_max = w[L_CURRENT_MAX + k]
+        current_min = w[L_CURRENT_MIN + k]
+        voltage_max = w[L_VOLTAGE_MAX + k]
+        voltage_min = w[L_VOLTAGE_MIN + k]
+        current_sq_sum = w[L_CURRENT_SQ_SUM + k]
+        eta_count = w[L_ETA_NEG_COUNT + k]
+        eta_row = w[L_ETA_NEG_ROW + k]
+        below_row = w[L_BELOW_ROW + k]
+        below_soc_prev = w[L_BELOW_SOC_PREV + k]
+        below_soc = w[L_BELOW_SOC + k]
+        btms_energy_J = w[L_BTMS_ENERGY + k]
+        trace_miss_s = w[L_TRACE_MISS + k]
+        regen_limited_s = w[L_REGEN_LIMITED + k]
+        cutoff_row = w[L_CUTOFF_ROW + k]
+        soc_max = w[L_SOC_MAX + k]
+        cutoff_V = w[K_CUTOFF_V * LANES + k]
+        u_oc = w[L_OCV + k]
+        r_batt = w[L_R_BATT + k]
+        btms_elec = w[L_BTMS_ELEC + k]
+        heat = w[L_HEAT_TO_PACK + k] if cabin else 0.0
+        limit_in = w[L_LIMIT + k] if limited else float(LIMIT_NONE)
+
+        (current, feasible, cv_phase, voltage, tau, eta, limit) = row_finish(
+            w, LANES, k, w[L_CURRENT + k], w[L_FEASIBLE + k] != 0.0, limit_in, u_oc, r_batt,
+            w[L_R_HEAT + k], w[L_UA_TOTAL + k], w[L_UA_SUM + k], w[L_BTMS_HEAT + k], heat,
+            measured, use_measured, resistive,
         )  # fmt: skip
 
         infeasible = active & (feasible ^ True)
@@ -397,37 +482,24 @@ def lanes_step(
         regen_dt = dt if limit == LIMIT_REGEN else 0.0
         new_regen_limited = regen_limited_s + regen_dt
         if cabin:
-            # the cabin's step: step.cabin_step with its phi kept by lanes_block
-            new_cabin = temperature_step(cabin_C, cab_tau, cab_eta, dt, w[L_CAB_PHI + k])
+            # the cabin's step of the first loop, taken when the lane goes on
+            cabin_C = w[L_CABIN + k]
+            w[L_CABIN + k] = w[L_CABIN_NEXT + k] if go_on else cabin_C
             if cabin >= CABIN_LOOP:
-                loop_cabin, new_loop = loop_step(
-                    w, LANES, k, cabin_C, loop_C, rate_cab, rate_loop, dt, w[L_LOOP_ALPHA + k],
-                    w[L_LOOP_BETA + k],
-                )  # fmt: skip
-                new_cabin = loop_cabin if loop_on else new_cabin
-                if cabin == CABIN_NODES:
-                    nodes_cabin, new_interior, nodes_loop = nodes_step(
-                        cabin_C, interior_C, loop_C, n_cab, n_int, n_loop, dt, w[L_NP00 + k],
-                        w[L_NP01 + k], w[L_NP02 + k], w[L_NP10 + k], w[L_NP11 + k],
-                        w[L_NP12 + k], w[L_NP20 + k], w[L_NP21 + k], w[L_NP22 + k],
-                    )  # fmt: skip
-                    new_cabin = nodes_cabin if interior_on else new_cabin
-                    new_loop = nodes_loop if interior_on else new_loop
-                    w[L_INTERIOR + k] = new_interior if go_on & interior_on else interior_C
-                    if history:
-                        w[L_ROW_INTERIOR + k] = interior_C
-                w[L_LOOP + k] = new_loop if go_on & loop_on else loop_C
+                loop_C = w[L_LOOP + k]
+                w[L_LOOP + k] = w[L_LOOP_NEXT + k] if go_on else loop_C
                 if history:
                     w[L_ROW_LOOP + k] = loop_C
+                if cabin == CABIN_NODES:
+                    interior_C = w[L_INTERIOR + k]
+                    w[L_INTERIOR + k] = w[L_INTERIOR_NEXT + k] if go_on else interior_C
+                    if history:
+                        w[L_ROW_INTERIOR + k] = interior_C
             hvac_energy_J = w[L_HVAC_ENERGY + k]
-            new_hvac_energy = hvac_energy_J + hvac_elec * dt
-            w[L_CABIN + k] = new_cabin if go_on else cabin_C
+            new_hvac_energy = hvac_energy_J + w[L_HVAC_ELEC + k] * dt
             w[L_HVAC_ENERGY + k] = new_hvac_energy if go_on else hvac_energy_J
             if history:
                 w[L_ROW_CABIN + k] = cabin_C
-                w[L_HVAC_ELEC + k] = hvac_elec
-                w[L_HEAT_TO_PACK + k] = heat
-                w[L_HVAC_HEAT + k] = hvac_heat
         # a lane whose SOC left its table segment (the voltage's, the resistance's) gets both
         # reloaded by lanes_block before the next row
         miss = False
@@ -438,6 +510,8 @@ def lanes_step(
             miss = go_on & interior & (in_segment ^ True)
             w[L_OCV_POS + k] = new_pos if go_on else pos
         if not lean:
+            soc_low = w[L_RSOC_LOW + k]
+            soc_high = w[L_RSOC_HIGH + k]
             in_interval = (new_soc >= soc_low) & (new_soc < soc_high)
             miss = miss | (go_on & (in_interval ^ True))
         if table or not lean:
@@ -450,19 +524,12 @@ def lanes_step(
         w[L_TAU + k] = tau
         w[L_ETA + k] = eta
         w[L_ROW_TEMPERATURE + k] = temperature
-        if not lean:
-            w[L_MODE + k] = mode
         if history:
-            w[L_OCV + k] = u_oc
+            # the row's outputs (the first loop stored the others)
             w[L_ROW_CHARGE + k] = charge_Ah
             w[L_ROW_ENERGY + k] = energy_Wh
             w[L_CURRENT + k] = current
             w[L_VOLTAGE + k] = voltage
-            w[L_BTMS_HEAT + k] = btms_heat
-            w[L_BTMS_ELEC + k] = btms_elec
-            w[L_FORCE + k] = force
-            w[L_R_FACTOR + k] = r_factor
-            w[L_RHO + k] = rho
             w[L_LIMIT + k] = limit
         w[L_SOC_PREV + k] = soc if row_ok else soc_prev
         w[L_FALLBACK + k] = fallback

@@ -254,7 +254,8 @@ STEP_FUNCTIONS = (
     "min_of", "max_of", "phi_series", "phi", "temperature_step", "segment_index", "interp_segment",
     "interp_offset", "thermostat", "btms_terms", "traction_force", "traction_power",
     "battery_demand", "solve_current", "cv_clip", "terminal_voltage", "heat_coefficients",
-    "run_constants", "row", "row_at", "advance", "distance_step",
+    "run_constants", "row", "row_at", "row_demand", "row_limits", "row_finish", "advance",
+    "distance_step",
     # responses to temperature and load (issue 11)
     "exp_small", "two_to", "resistance_factor", "soc_knot", "soc_factor", "soc_segment",
     "soc_factor_segment", "ocv_at_temperature", "pressure_at_elevation", "air_density",
@@ -1276,7 +1277,44 @@ def row_at(
     ``branches`` (a constant of the caller): True for a caller of one run, which may branch
     around work whose result is known (the BMS limits' roots when the current is well inside
     them, :func:`within_limits`); False in the lock-step lanes, whose loop must stay
-    branch-free. The results are the same either way."""
+    branch-free. The results are the same either way.
+
+    The row in its three parts, which the lock-step lanes call one loop over the block's lanes
+    each (so that a block skips the limits' roots when every lane is within them):
+    :func:`row_demand` (to the unlimited current and the limits), :func:`row_limits` (the BMS
+    limits, when ``responsive``), :func:`row_finish` (measured current, constant-voltage
+    clip, terminal voltage, heat coefficients)."""
+    (mode, btms_heat, btms_elec, ua_total, ua_temp_sum, force, current, feasible, u_oc, r_batt,
+     r_heat, factor, rho, charge_W, discharge_W) = row_demand(
+        c, stride, lane, mode, temperature, soc, u_oc, i0, speed, accel, sin_grade, cos_grade,
+        wind, extra_W, ambient, pressure, btms_enable, general, resistive, responsive, soc_f,
+    )  # fmt: skip
+    if responsive:
+        current, feasible, limit = row_limits(
+            current, feasible, u_oc, r_batt, charge_W, discharge_W, branches
+        )
+    else:
+        limit = LIMIT_NONE
+    current, feasible, cv_phase, voltage, tau, eta, limit = row_finish(
+        c, stride, lane, current, feasible, limit, u_oc, r_batt, r_heat, ua_total, ua_temp_sum,
+        btms_heat, heat_W, measured, use_measured, resistive,
+    )  # fmt: skip
+    return (
+        mode, btms_heat, btms_elec, force, current, feasible, cv_phase, voltage, tau, eta, u_oc,
+        factor, rho, limit,
+    )  # fmt: skip
+
+
+def row_demand(
+    c, stride, lane, mode, temperature, soc, u_oc, i0, speed, accel, sin_grade, cos_grade, wind,
+    extra_W, ambient, pressure, btms_enable, general, resistive, responsive, soc_f,
+):  # fmt: skip
+    """The first part of :func:`row_at`: thermostat and BTMS, the responses' factors, the
+    force, the power asked of the pack, its current before the BMS limits and the limits.
+
+    Returns ``(mode, btms_heat_W, btms_elec_W, ua_total, ua_temp_sum, force_N, current_A,
+    feasible, u_oc_V, r_batt, r_heat, resistance_factor, air_density, charge_W,
+    discharge_W)``; without ``responsive`` the limits are ``inf`` (none)."""
     ua = c[K_UA * stride + lane]
     if general:
         mode = thermostat(
@@ -1364,14 +1402,37 @@ def row_at(
             c[K_DISCHARGE_FLOOR * stride + lane], c[K_LIMIT_COLD * stride + lane],
             c[K_LIMIT_WARM * stride + lane], c[K_DISCHARGE_COLD * stride + lane],
         )  # fmt: skip
-        if branches and within_limits(current, u_oc, r_batt, charge_W, discharge_W):
-            limit = LIMIT_NONE  # what limit_current gives here, without its two roots
-        else:
-            current, limit = limit_current(current, u_oc, r_batt, charge_W, discharge_W)
-        # a demand the BMS caps at its discharge limit is served (at the limit), not infeasible
-        feasible = feasible | (limit == LIMIT_TRACE_MISS)
     else:
-        limit = LIMIT_NONE
+        charge_W = math.inf
+        discharge_W = math.inf
+    return (
+        mode, btms_heat, btms_elec, ua_total, ua_temp_sum, force, current, feasible, u_oc,
+        r_batt, r_heat, factor, rho, charge_W, discharge_W,
+    )  # fmt: skip
+
+
+def row_limits(current, feasible, u_oc, r_batt, charge_W, discharge_W, branches):
+    """The BMS limits of :func:`row_at` on the current of :func:`row_demand`: ``(current,
+    feasible, limit)``. With ``branches`` (a constant of the caller) the limits' two roots
+    are skipped where :func:`within_limits` holds (the same result). A lane whose current
+    :func:`within_limits` holds gets ``(current, feasible, LIMIT_NONE)`` either way: the
+    lock-step lanes skip this call for a block whose every lane is within the limits."""
+    if branches and within_limits(current, u_oc, r_batt, charge_W, discharge_W):
+        limit = LIMIT_NONE  # what limit_current gives here, without its two roots
+    else:
+        current, limit = limit_current(current, u_oc, r_batt, charge_W, discharge_W)
+    # a demand the BMS caps at its discharge limit is served (at the limit), not infeasible
+    feasible = feasible | (limit == LIMIT_TRACE_MISS)
+    return current, feasible, limit
+
+
+def row_finish(
+    c, stride, lane, current, feasible, limit, u_oc, r_batt, r_heat, ua_total, ua_temp_sum,
+    btms_heat, heat_W, measured, use_measured, resistive,
+):  # fmt: skip
+    """The last part of :func:`row_at`, after the limits: the measured current when used, the
+    constant-voltage clip, the terminal voltage and the heat coefficients. Returns
+    ``(current_A, feasible, cv_phase, voltage_V, tau, eta, limit)``."""
     current = measured if use_measured else current
     limit = LIMIT_NONE if use_measured else limit
     feasible = feasible | use_measured
@@ -1385,10 +1446,7 @@ def row_at(
         c[K_ENTROPIC_OFFSET * stride + lane], c[K_Q0 * stride + lane],
         c[K_INV_C_THERM * stride + lane],
     )  # fmt: skip
-    return (
-        mode, btms_heat, btms_elec, force, current, feasible, cv_phase, voltage, tau, eta, u_oc,
-        factor, rho, limit,
-    )  # fmt: skip
+    return current, feasible, cv_phase, voltage, tau, eta, limit
 
 
 def advance(temperature, charge_Ah, energy_Wh, soc, tau, eta, current, voltage, dt, phi_value,
