@@ -412,8 +412,14 @@ def lanes_step(
         u_oc = w[L_OCV + k]
         r_batt = w[L_R_BATT + k]
         btms_elec = w[L_BTMS_ELEC + k]
-        heat = w[L_HEAT_TO_PACK + k] if cabin else 0.0
-        limit_in = w[L_LIMIT + k] if limited else float(LIMIT_NONE)
+        if cabin:
+            heat = w[L_HEAT_TO_PACK + k]
+        else:
+            heat = 0.0
+        # (loaded, then selected: a load inside a conditional expression makes numba emit a
+        # branch, and then the loop does not vectorise)
+        limit_row = w[L_LIMIT + k]
+        limit_in = limit_row if limited else float(LIMIT_NONE)
 
         (current, feasible, cv_phase, voltage, tau, eta, limit) = row_finish(
             w, LANES, k, w[L_CURRENT + k], w[L_FEASIBLE + k] != 0.0, limit_in, u_oc, r_batt,
@@ -484,15 +490,18 @@ def lanes_step(
         if cabin:
             # the cabin's step of the first loop, taken when the lane goes on
             cabin_C = w[L_CABIN + k]
-            w[L_CABIN + k] = w[L_CABIN_NEXT + k] if go_on else cabin_C
+            cabin_next = w[L_CABIN_NEXT + k]
+            w[L_CABIN + k] = cabin_next if go_on else cabin_C
             if cabin >= CABIN_LOOP:
                 loop_C = w[L_LOOP + k]
-                w[L_LOOP + k] = w[L_LOOP_NEXT + k] if go_on else loop_C
+                loop_next = w[L_LOOP_NEXT + k]
+                w[L_LOOP + k] = loop_next if go_on else loop_C
                 if history:
                     w[L_ROW_LOOP + k] = loop_C
                 if cabin == CABIN_NODES:
                     interior_C = w[L_INTERIOR + k]
-                    w[L_INTERIOR + k] = w[L_INTERIOR_NEXT + k] if go_on else interior_C
+                    interior_next = w[L_INTERIOR_NEXT + k]
+                    w[L_INTERIOR + k] = interior_next if go_on else interior_C
                     if history:
                         w[L_ROW_INTERIOR + k] = interior_C
             hvac_energy_J = w[L_HVAC_ENERGY + k]
