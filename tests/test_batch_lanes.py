@@ -405,9 +405,10 @@ def test_lanes_with_cabins_equal_runs_to_the_bit(integrator):
 @pytest.mark.parametrize("jit", [False, True])
 def test_lanes_take_the_limits_for_a_block_when_one_lane_needs_them(jit):
     """A block skips the BMS limits' roots at a step only when every active lane is within
-    them (``step.within_limits``), in plain Python and compiled: one lane with a binding charge limit among lanes without
-    limits must still be cut, in any lane of its block (lane 37, the last lane, lane 0 of a
-    part-filled block), while its neighbours and the standing-still rows take the skip."""
+    them (``step.within_limits``), in plain Python and compiled: one lane with a binding
+    charge limit among lanes without limits must still be cut, in any lane of its block (a
+    middle lane, the last lane, lane 0 of a part-filled block), while its neighbours and the
+    standing-still rows take the skip."""
     leaf = base_params()
     limited = leaf.replace(**{**RESPONSES, "battery.charge_power_limit_W": 6000.0})
     free = leaf.replace(
@@ -418,9 +419,11 @@ def test_lanes_take_the_limits_for_a_block_when_one_lane_needs_them(jit):
     drive = segments(
         [(0, 100, 15), (100, 0, 8), (0, 0, 20), (0, 70, 10), (70, 0, 5), (0, 0, 10)], name="stops"
     )
-    n_runs = 64 + 64 + 13  # two full blocks and a part-filled one
+    lanes = core.LANES
+    n_runs = 2 * lanes + lanes // 4  # two full blocks and a part-filled one
     which = np.zeros(n_runs, dtype=np.int64)
-    which[[37, 127, 128]] = 1  # lane 37 of block 0, lane 63 of block 1, lane 0 of block 2
+    # a middle lane of block 0, the last lane of block 1, lane 0 of block 2
+    which[[lanes // 2 + 5, 2 * lanes - 1, 2 * lanes]] = 1
     packed = pack_params(sets).take(which)
     result = _run(
         packed, pack_drives([drive]), layout="lanes", outputs="summary", soc0_pct=80.0, jit=jit

@@ -3,7 +3,8 @@
 :func:`lanes_kernel` runs the blocks in parallel (``prange``); :func:`lanes_block` advances
 the runs of a block together with :func:`lanes_step`, whose inner loop over the block's runs is
 branch-free so that LLVM vectorises it (SIMD across runs). A row of every lane is the same
-:func:`.step.row` and :func:`.step.advance` as :func:`.loop.run`, so the results agree with it
+:func:`.step.row_at` (in its three parts) and :func:`.step.advance` as :func:`.loop.run`, so
+the results agree with it
 to the last bit; what is written here is the bookkeeping done with selects instead of branches
 (summary accumulators, stop tests, masks of the runs that stopped) and the lanes' table
 segments of the open-circuit voltage.
@@ -191,12 +192,21 @@ def lanes_step(
     measured, btms, use_measured, exact, stop_infeasible, stop_at_floor, channel, lean,
     resistive, history, table, cabin,
 ):  # fmt: skip
-    """Row ``j`` of every lane of a block and the step to ``j + 1``: the loop that vectorises.
+    """Row ``j`` of every lane of a block and the step to ``j + 1``: the loops that vectorise.
 
     Inputs of the row (speed, ..., BTMS enable) are the drive's, the same in every lane; the
     result is ``(active lanes after the row, lanes whose |eta*dt| needs expm1, lanes that
     left their table segment)``. No branch depends on a lane: every branch of
     :func:`.loop.run` is computed and then selected, and every load is unconditional.
+
+    Three loops over the lanes, the three parts of :func:`.step.row_at`: the row to the
+    current before the BMS limits (:func:`.step.row_demand`, which counts the active lanes
+    that :func:`.step.within_limits` does not clear), the limits (:func:`.step.row_limits`,
+    only when that count is not 0: where ``within_limits`` holds the limits return the current
+    unchanged, to the bit, so a block whose every lane is inside them skips their two roots, as
+    the one-run loop skips them per step), then the rest of the row (:func:`.step.row_finish`),
+    the summary, the stop tests and the step. The loops hand over through the lane's rows of
+    ``w`` (``L_CURRENT``, ``L_R_BATT``, ..., the cabin's next state ``L_CABIN_NEXT``...).
 
     ``lean``, ``resistive``, ``history`` and ``table`` are compile-time constants (one
     machine-code version each): with ``lean`` no lane of the block can switch its BTMS on,
