@@ -4,8 +4,10 @@ The kernels take three shortcuts whose results must equal the long way exactly (
 tests of the kernels against each other rely on it): ``two_to`` (exp_small's scale, against
 Python's own powers of two), the resistance-SOC table's point kept while the SOC stays in its
 interval (``soc_segment`` / ``soc_factor_segment`` against ``soc_factor`` at every SOC of the
-interval), and ``within_limits`` (skip the BMS limits' roots only where ``limit_current``
-returns the current unlimited). Each is checked plain and compiled.
+interval), ``within_limits`` (skip the BMS limits' roots only where ``limit_current``
+returns the current unlimited) and ``within_limit_bounds`` (the lock-step lanes skip the
+limits' divisions and roots for a block only where ``row_limits`` returns the current
+unlimited). Each is checked plain and compiled.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 import pytest
 
 from evtherm.engine import compile as engine_compile
+from evtherm.engine import layout as L
 from evtherm.engine import step
 from evtherm.engine.layout import LIMIT_NONE, N_CONSTANTS, pack_scalars, pack_vehicle
 from evtherm.params import load_params
@@ -131,3 +134,89 @@ def test_within_limits_only_where_limit_current_returns_the_current(term):
     assert not within(-150.0, 360.0, 0.1, 150.0 * 370.0, math.inf)
     assert not within(1900.0, 360.0, 0.1, math.inf, math.inf)
     assert not within(math.nan, 360.0, 0.1, math.inf, math.inf)
+
+
+def _limit_constants(scalars, vehicle):
+    """Run constants of random BMS limits: tapers (a ramp, or a step at 100 % / at the floor),
+    derating (a ramp, or a step: cold = warm), fractions anywhere in 0-1 and at the ends."""
+    s = scalars.copy()
+    s[L.P_CHARGE_LIMIT_W] = RNG.choice([0.0, RNG.uniform(1e3, 8e4)])
+    s[L.P_DISCHARGE_LIMIT_W] = RNG.choice([0.0, RNG.uniform(1e4, 1.5e5)])
+    s[L.P_SOC_FLOOR] = RNG.uniform(0.0, 15.0)
+    s[L.P_CHARGE_TAPER] = RNG.choice([100.0, RNG.uniform(50.0, 100.0)])
+    s[L.P_DISCHARGE_TAPER] = RNG.choice(
+        [s[L.P_SOC_FLOOR], s[L.P_SOC_FLOOR] * RNG.uniform(0, 1), RNG.uniform(15.0, 40.0)]
+    )
+    s[L.P_LIMIT_COLD] = RNG.uniform(-20.0, 10.0)
+    s[L.P_LIMIT_WARM] = s[L.P_LIMIT_COLD] + RNG.choice([0.0, RNG.uniform(0.0, 30.0)])
+    for key in (L.P_CHARGE_COLD_FRACTION, L.P_DISCHARGE_COLD_FRACTION,
+                L.P_DISCHARGE_FLOOR_FRACTION):  # fmt: skip
+        s[key] = RNG.choice([0.0, 1.0, RNG.uniform(0.0, 1.0)])
+    c = np.empty(N_CONSTANTS)
+    step.run_constants(s, vehicle, c, 1, 0)
+    return c
+
+
+def _limits_at(c, soc, temperature):
+    k = lambda name: c[getattr(L, name)]  # noqa: E731
+    charge = step.charge_limit(
+        soc, temperature, k("K_CHARGE_W"), k("K_CHARGE_TAPER"), k("K_LIMIT_COLD"),
+        k("K_LIMIT_WARM"), k("K_CHARGE_COLD"),
+    )  # fmt: skip
+    discharge = step.discharge_limit(
+        soc, temperature, k("K_DISCHARGE_W"), k("K_DISCHARGE_TAPER"), k("K_SOC_FLOOR"),
+        k("K_DISCHARGE_FLOOR"), k("K_LIMIT_COLD"), k("K_LIMIT_WARM"), k("K_DISCHARGE_COLD"),
+    )  # fmt: skip
+    return charge, discharge
+
+
+def test_within_limit_bounds_only_where_the_limits_return_the_current(term):
+    bounds, limits = term("within_limit_bounds"), term("row_limits")
+    p = load_params("nissan-leaf-2013")
+    scalars, vehicle = pack_scalars(p), pack_vehicle(p)
+    taken = refused = 0
+    for _ in range(300):
+        c = _limit_constants(scalars, vehicle)
+        for _ in range(30):
+            # states at and around the tapers, the floor, full, the derating's ends
+            soc = RNG.choice(
+                [c[L.K_CHARGE_TAPER], c[L.K_DISCHARGE_TAPER], c[L.K_SOC_FLOOR], 100.0,
+                 RNG.uniform(0.0, 100.0)]
+            )  # fmt: skip
+            soc = soc * (1.0 + RNG.choice([0.0, 1e-15, -1e-15, 1e-3, -1e-3]))
+            temperature = RNG.choice(
+                [c[L.K_LIMIT_COLD], c[L.K_LIMIT_WARM], RNG.uniform(-30.0, 40.0)]
+            ) + RNG.choice([0.0, 1e-13, -1e-13, 0.5, -0.5])
+            u_oc = RNG.uniform(250.0, 420.0)
+            r = RNG.choice([0.0, RNG.uniform(0.01, 0.3)])
+            # currents around the limits' own currents in this state, and anywhere
+            charge, discharge = _limits_at(c, soc, temperature)
+            peak = u_oc / (2.0 * r) if r > 0.0 else 2000.0
+            i_min = step.current_at_power(-(charge if charge < math.inf else 0.0), u_oc, r)
+            i_max = step.current_at_power(discharge if discharge < math.inf else 0.0, u_oc, r)
+            anchor = RNG.choice([i_min, i_max, peak, 0.0])
+            current = anchor * (1.0 + RNG.choice([-1.0, 1.0]) * 10.0 ** RNG.uniform(-16, -1))
+            if RNG.random() < 0.4:
+                current = RNG.uniform(-1.2 * peak, 1.2 * peak)
+            state = (current, u_oc, r, soc, temperature)
+            if bounds(c, 1, 0, current, u_oc, r, soc, temperature):
+                taken += 1
+                assert step.within_limits(current, u_oc, r, charge, discharge), state
+                got, feasible, flag = limits(c, 1, 0, current, False, u_oc, r, soc, temperature,
+                                             False)  # fmt: skip
+                assert bits(got) == bits(current) and flag == LIMIT_NONE and not feasible, state
+            else:
+                refused += 1
+    assert taken > 2000 and refused > 2000
+    # a charge limit that binds in the cold, at full, a discharge limit at the floor: refused
+    p = load_params("nissan-leaf-2013")
+    c = np.empty(N_CONSTANTS)
+    step.run_constants(pack_scalars(p), pack_vehicle(p), c, 1, 0)
+    # the Leaf: 50 kW regen, 20 % of it at and below 0 C; 86 kW discharge, 60 % cold
+    assert bounds(c, 1, 0, -100.0, 360.0, 0.1, 50.0, 20.0)  # 36 kW regen, warm
+    assert not bounds(c, 1, 0, -100.0, 360.0, 0.1, 50.0, -5.0)  # the same in the cold
+    assert not bounds(c, 1, 0, -5.0, 360.0, 0.1, 100.0, 20.0)  # any regen at full
+    assert bounds(c, 1, 0, 100.0, 360.0, 0.1, 50.0, -5.0)  # 35 kW discharge, cold
+    assert not bounds(c, 1, 0, 100.0, 360.0, 0.1, c[L.K_SOC_FLOOR], -5.0)  # at the floor
+    assert not bounds(c, 1, 0, 10.0, 360.0, 0.1, math.nan, 20.0)
+    assert not bounds(c, 1, 0, 10.0, 360.0, 0.1, 50.0, math.nan)

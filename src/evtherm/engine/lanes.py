@@ -135,7 +135,7 @@ from .step import (
     soc_factor_segment,
     soc_segment,
     temperature_step,
-    within_limits,
+    within_limit_bounds,
 )
 
 #: ``range`` in plain Python; :mod:`.compile` gives the compiled kernel ``numba.prange``.
@@ -173,10 +173,10 @@ LANES = 64
     L_INTERIOR, L_ROW_INTERIOR, L_NP00, L_NP01, L_NP02, L_NP10, L_NP11, L_NP12, L_NP20, L_NP21,
     L_NP22,
     L_RSOC_K, L_RSOC_F, L_RSOC_S, L_RSOC_LOW, L_RSOC_HIGH,
-    L_UA_TOTAL, L_UA_SUM, L_FEASIBLE, L_R_BATT, L_R_HEAT, L_CHARGE_W, L_DISCHARGE_W,
+    L_UA_TOTAL, L_UA_SUM, L_FEASIBLE, L_R_BATT, L_R_HEAT,
     L_CABIN_NEXT, L_LOOP_NEXT, L_INTERIOR_NEXT,
-) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 91) * LANES, LANES)  # fmt: skip
-N_LANE_ROWS = N_CONSTANTS + 91
+) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 89) * LANES, LANES)  # fmt: skip
+N_LANE_ROWS = N_CONSTANTS + 89
 #: The ``cabin`` version of :func:`lanes_step`: no cabin, a cabin, a cabin with its heater loop
 #: in some lane (``hvac.heater_loop``).
 CABIN_NONE = 0
@@ -200,11 +200,12 @@ def lanes_step(
     :func:`.loop.run` is computed and then selected, and every load is unconditional.
 
     Three loops over the lanes, the three parts of :func:`.step.row_at`: the row to the
-    current before the BMS limits (:func:`.step.row_demand`, which counts the active lanes
-    that :func:`.step.within_limits` does not clear), the limits (:func:`.step.row_limits`,
-    only when that count is not 0: where ``within_limits`` holds the limits return the current
-    unchanged, to the bit, so a block whose every lane is inside them skips their two roots, as
-    the one-run loop skips them per step), then the rest of the row (:func:`.step.row_finish`),
+    current before the BMS limits (:func:`.step.row_demand`, then a count of the active lanes
+    that :func:`.step.within_limit_bounds` does not clear), the limits
+    (:func:`.step.row_limits`, only when that count is not 0: where ``within_limit_bounds``
+    holds the limits return the current unchanged, to the bit, so a block whose every lane is
+    inside the run's lower bounds of the limits skips their divisions and two roots, as the
+    one-run loop skips the roots per step), then the rest of the row (:func:`.step.row_finish`),
     the summary, the stop tests and the step. The loops hand over through the lane's rows of
     ``w`` (``L_CURRENT``, ``L_R_BATT``, ..., the cabin's next state ``L_CABIN_NEXT``...).
 
@@ -338,17 +339,16 @@ def lanes_step(
 
         # the row to the current before the limits: the one step of every run
         (mode, btms_heat, btms_elec, ua_total, ua_temp_sum, force, current, feasible, u_oc,
-         r_batt, r_heat, r_factor, rho, charge_W, discharge_W) = row_demand(
+         r_batt, r_heat, r_factor, rho) = row_demand(
             w, LANES, k, mode, temperature, soc, u_curve, w[K_I0 * LANES + k], speed, accel,
             sin_g, cos_g, wind, extra, ambient, pressure, btms, not lean, resistive, not lean,
             soc_f,
         )  # fmt: skip
         if not lean:
-            # an active lane the limits may cut (step.within_limits, as the one-run loop)
-            within = within_limits(current, u_oc, r_batt, charge_W, discharge_W)
+            # an active lane the limits may cut: not within the run's lower bounds of the
+            # limits (step.within_limit_bounds, comparisons only, no division)
+            within = within_limit_bounds(w, LANES, k, current, u_oc, r_batt, soc, temperature)
             n_limits += 0 if within | (active ^ True) else 1
-            w[L_CHARGE_W + k] = charge_W
-            w[L_DISCHARGE_W + k] = discharge_W
             w[L_MODE + k] = mode
         w[L_BTMS_HEAT + k] = btms_heat
         w[L_BTMS_ELEC + k] = btms_elec
@@ -364,16 +364,17 @@ def lanes_step(
         w[L_RHO + k] = rho
 
     # 2. the BMS limits (step.row_limits), only when an active lane of the block may need them:
-    # where step.within_limits holds, row_limits returns the current unchanged with no limit,
-    # to the bit (and a measured current replaces the current and the limit in row_finish)
+    # where step.within_limit_bounds holds, row_limits returns the current unchanged with no
+    # limit, to the bit (and a measured current replaces the current and the limit in
+    # row_finish)
     limited = False
     if not lean:
         if n_limits > 0 and not use_measured:
             limited = True
             for k in range(LANES):
                 current, feasible, limit = row_limits(
-                    w[L_CURRENT + k], w[L_FEASIBLE + k] != 0.0, w[L_OCV + k], w[L_R_BATT + k],
-                    w[L_CHARGE_W + k], w[L_DISCHARGE_W + k], False,
+                    w, LANES, k, w[L_CURRENT + k], w[L_FEASIBLE + k] != 0.0, w[L_OCV + k],
+                    w[L_R_BATT + k], w[L_SOC + k], w[L_TEMPERATURE + k], False,
                 )  # fmt: skip
                 w[L_CURRENT + k] = current
                 w[L_FEASIBLE + k] = 1.0 if feasible else 0.0

@@ -380,7 +380,14 @@ K_RSOC_S0 = K_RSOC_F0 + RSOC_POINTS
     K_INTERIOR, K_INT_UA, K_INV_C_INT, K_INT_INITIAL, K_N_AA, K_N_AI, K_N_AL, K_N_IA,
     K_N_LA, K_N_LL,
 ) = range(K_RSOC_S0 + RSOC_POINTS, K_RSOC_S0 + RSOC_POINTS + 10)  # fmt: skip
-N_CONSTANTS = K_N_LL + 1
+#: lower bounds of the BMS power limits that need no division (:func:`evtherm.engine.step.
+#: within_limit_bounds`): the charge limit below its taper SOC, warm and cold, and above it;
+#: the discharge limit above its taper SOC (full) and below it (floor), warm and cold
+(
+    K_CHARGE_LOW_WARM, K_CHARGE_LOW_COLD, K_CHARGE_LOW_TAPER, K_DISCHARGE_LOW_FULL_WARM,
+    K_DISCHARGE_LOW_FULL_COLD, K_DISCHARGE_LOW_FLOOR_WARM, K_DISCHARGE_LOW_FLOOR_COLD,
+) = range(K_N_LL + 1, K_N_LL + 8)  # fmt: skip
+N_CONSTANTS = K_DISCHARGE_LOW_FLOOR_COLD + 1
 
 
 # --------------------------------------------------------------------------------------------

@@ -71,6 +71,9 @@ from .layout import (
     K_CAB_UA,
     K_CABIN,
     K_CHARGE_COLD,
+    K_CHARGE_LOW_COLD,
+    K_CHARGE_LOW_TAPER,
+    K_CHARGE_LOW_WARM,
     K_CHARGE_TAPER,
     K_CHARGE_W,
     K_COOL_ELEC,
@@ -82,6 +85,10 @@ from .layout import (
     K_DET_A,
     K_DISCHARGE_COLD,
     K_DISCHARGE_FLOOR,
+    K_DISCHARGE_LOW_FLOOR_COLD,
+    K_DISCHARGE_LOW_FLOOR_WARM,
+    K_DISCHARGE_LOW_FULL_COLD,
+    K_DISCHARGE_LOW_FULL_WARM,
     K_DISCHARGE_TAPER,
     K_DISCHARGE_W,
     K_DRAG,
@@ -260,7 +267,8 @@ STEP_FUNCTIONS = (
     "exp_small", "two_to", "resistance_factor", "soc_knot", "soc_factor", "soc_segment",
     "soc_factor_segment", "ocv_at_temperature", "pressure_at_elevation", "air_density",
     "rolling_factor", "drive_power", "derating", "charge_limit", "discharge_limit",
-    "current_at_power", "limit_current", "within_limits", "below_cutoff", "responsive_terms",
+    "current_at_power", "limit_current", "within_limits", "limit_bounds", "within_limit_bounds",
+    "below_cutoff", "responsive_terms",
     # the cabin and its climate control (issue 12)
     "hvac_cop", "cabin_terms", "cabin_eta", "cabin_phi", "cabin_step",
     "cabin_demand", "heater_direct", "loop_heater", "hvac_power", "loop_terms", "loop_phi",
@@ -755,6 +763,71 @@ def within_limits(current, u_oc, r_batt, charge_W, discharge_W):
     )
 
 
+#: Relative margin of the limits' lower bounds (:func:`limit_bounds`): far above the rounding
+#: of the limits' products (a few 1e-16 of them).
+LIMIT_BOUND_MARGIN = 1e-9
+
+
+def limit_bounds(charge_W, discharge_W, charge_cold, discharge_cold, floor_fraction):
+    """Lower bounds of :func:`charge_limit` and :func:`discharge_limit` (once per run, the
+    ``K_*_LOW_*`` constants): ``(charge below its taper SOC warm, cold, charge above its
+    taper, discharge above its taper warm, cold, below it warm, cold)`` [W].
+
+    Warm (``T >= limit_warm_C``) the derating is 1, else at least its cold fraction; below the
+    charge taper SOC the charge share is 1, above it at least 0; above the discharge taper (and
+    the floor) the discharge share is 1, else at least its floor fraction: the products of the
+    limits are monotone, so each bound, ``LIMIT_BOUND_MARGIN`` below its exact product, is below
+    the limit computed in the same state (``inf``: no limit). Fractions outside 0-1 (refused by
+    the parameter check): ``-inf``, no bound."""
+    low = 1.0 - LIMIT_BOUND_MARGIN
+    sound = (
+        (charge_cold >= 0.0) & (charge_cold <= 1.0) & (discharge_cold >= 0.0)
+        & (discharge_cold <= 1.0) & (floor_fraction >= 0.0) & (floor_fraction <= 1.0)
+    )  # fmt: skip
+    has_charge = charge_W > 0.0
+    has_discharge = discharge_W > 0.0
+    c_warm = charge_W * low if has_charge else math.inf
+    c_cold = charge_W * charge_cold * low if has_charge else math.inf
+    c_taper = 0.0 if has_charge else math.inf
+    d_full_warm = discharge_W * low if has_discharge else math.inf
+    d_full_cold = discharge_W * discharge_cold * low if has_discharge else math.inf
+    d_floor = discharge_W * floor_fraction
+    d_floor_warm = d_floor * low if has_discharge else math.inf
+    d_floor_cold = d_floor * discharge_cold * low if has_discharge else math.inf
+    if not sound:
+        return -math.inf, -math.inf, -math.inf, -math.inf, -math.inf, -math.inf, -math.inf
+    return c_warm, c_cold, c_taper, d_full_warm, d_full_cold, d_floor_warm, d_floor_cold
+
+
+def within_limit_bounds(c, stride, lane, current, u_oc, r_batt, soc_pct, temperature_C):
+    """True when :func:`within_limits` certainly holds for the limits of this state
+    (:func:`charge_limit`, :func:`discharge_limit` at ``soc_pct``, ``temperature_C``), found
+    without their divisions: :func:`within_limits` with the run's lower bounds of the limits
+    (:func:`limit_bounds`) chosen by comparisons only. ``within_limits`` only gets stricter as
+    a limit gets smaller, and each bound is below the limit. Lets the lock-step lanes leave
+    the limits' divisions and roots to the blocks where some lane may reach a limit; NaN in
+    the state: False."""
+    warm = temperature_C >= c[K_LIMIT_WARM * stride + lane]
+    below_taper = soc_pct < c[K_CHARGE_TAPER * stride + lane]
+    charge_warm = c[K_CHARGE_LOW_WARM * stride + lane]
+    charge_cold = c[K_CHARGE_LOW_COLD * stride + lane]
+    charge_taper = c[K_CHARGE_LOW_TAPER * stride + lane]
+    charge_below = charge_warm if warm else charge_cold
+    charge_low = charge_below if below_taper else charge_taper
+    full = (soc_pct >= c[K_DISCHARGE_TAPER * stride + lane]) & (
+        soc_pct > c[K_SOC_FLOOR * stride + lane]
+    )
+    full_warm = c[K_DISCHARGE_LOW_FULL_WARM * stride + lane]
+    full_cold = c[K_DISCHARGE_LOW_FULL_COLD * stride + lane]
+    floor_warm = c[K_DISCHARGE_LOW_FLOOR_WARM * stride + lane]
+    floor_cold = c[K_DISCHARGE_LOW_FLOOR_COLD * stride + lane]
+    discharge_full = full_warm if warm else full_cold
+    discharge_floor = floor_warm if warm else floor_cold
+    discharge_low = discharge_full if full else discharge_floor
+    state = (soc_pct == soc_pct) & (temperature_C == temperature_C)
+    return state & within_limits(current, u_oc, r_batt, charge_low, discharge_low)
+
+
 def below_cutoff(voltage, current, cutoff_V):
     """True where a discharge has reached the BMS cut-off: ``U < U_cut`` while ``i > 0``
     (``U_cut = 0``: off). Twin: :func:`evtherm.bms.below_cutoff`."""
@@ -1131,6 +1204,13 @@ def run_constants(scalars, vehicle, c, stride, lane):
     c[K_CHARGE_COLD * stride + lane] = scalars[P_CHARGE_COLD_FRACTION]
     c[K_DISCHARGE_COLD * stride + lane] = scalars[P_DISCHARGE_COLD_FRACTION]
     c[K_DISCHARGE_FLOOR * stride + lane] = scalars[P_DISCHARGE_FLOOR_FRACTION]
+    (c[K_CHARGE_LOW_WARM * stride + lane], c[K_CHARGE_LOW_COLD * stride + lane],
+     c[K_CHARGE_LOW_TAPER * stride + lane], c[K_DISCHARGE_LOW_FULL_WARM * stride + lane],
+     c[K_DISCHARGE_LOW_FULL_COLD * stride + lane], c[K_DISCHARGE_LOW_FLOOR_WARM * stride + lane],
+     c[K_DISCHARGE_LOW_FLOOR_COLD * stride + lane]) = limit_bounds(
+        scalars[P_CHARGE_LIMIT_W], scalars[P_DISCHARGE_LIMIT_W], scalars[P_CHARGE_COLD_FRACTION],
+        scalars[P_DISCHARGE_COLD_FRACTION], scalars[P_DISCHARGE_FLOOR_FRACTION],
+    )  # fmt: skip
     # the resistance against SOC: points, factors, and the slope of the segment at each point
     c[K_RSOC_ON * stride + lane] = 1.0 if scalars[P_RSOC_ON] != 0.0 else 0.0
     for k in range(RSOC_POINTS):
@@ -1281,17 +1361,17 @@ def row_at(
 
     The row in its three parts, which the lock-step lanes call one loop over the block's lanes
     each (so that a block skips the limits' roots when every lane is within them):
-    :func:`row_demand` (to the unlimited current and the limits), :func:`row_limits` (the BMS
+    :func:`row_demand` (to the current before the limits), :func:`row_limits` (the BMS
     limits, when ``responsive``), :func:`row_finish` (measured current, constant-voltage
     clip, terminal voltage, heat coefficients)."""
     (mode, btms_heat, btms_elec, ua_total, ua_temp_sum, force, current, feasible, u_oc, r_batt,
-     r_heat, factor, rho, charge_W, discharge_W) = row_demand(
+     r_heat, factor, rho) = row_demand(
         c, stride, lane, mode, temperature, soc, u_oc, i0, speed, accel, sin_grade, cos_grade,
         wind, extra_W, ambient, pressure, btms_enable, general, resistive, responsive, soc_f,
     )  # fmt: skip
     if responsive:
         current, feasible, limit = row_limits(
-            current, feasible, u_oc, r_batt, charge_W, discharge_W, branches
+            c, stride, lane, current, feasible, u_oc, r_batt, soc, temperature, branches
         )
     else:
         limit = LIMIT_NONE
@@ -1310,11 +1390,10 @@ def row_demand(
     extra_W, ambient, pressure, btms_enable, general, resistive, responsive, soc_f,
 ):  # fmt: skip
     """The first part of :func:`row_at`: thermostat and BTMS, the responses' factors, the
-    force, the power asked of the pack, its current before the BMS limits and the limits.
+    force, the power asked of the pack and its current before the BMS limits.
 
     Returns ``(mode, btms_heat_W, btms_elec_W, ua_total, ua_temp_sum, force_N, current_A,
-    feasible, u_oc_V, r_batt, r_heat, resistance_factor, air_density, charge_W,
-    discharge_W)``; without ``responsive`` the limits are ``inf`` (none)."""
+    feasible, u_oc_V, r_batt, r_heat, resistance_factor, air_density)``."""
     ua = c[K_UA * stride + lane]
     if general:
         mode = thermostat(
@@ -1390,33 +1469,30 @@ def row_demand(
         )
         power = battery_demand(traction, extra_W, btms_elec)
     current, feasible = solve_current(u_oc, i0, power, r_batt, resistive)
-    if responsive:
-        charge_W = charge_limit(
-            soc, temperature, c[K_CHARGE_W * stride + lane], c[K_CHARGE_TAPER * stride + lane],
-            c[K_LIMIT_COLD * stride + lane], c[K_LIMIT_WARM * stride + lane],
-            c[K_CHARGE_COLD * stride + lane],
-        )  # fmt: skip
-        discharge_W = discharge_limit(
-            soc, temperature, c[K_DISCHARGE_W * stride + lane],
-            c[K_DISCHARGE_TAPER * stride + lane], c[K_SOC_FLOOR * stride + lane],
-            c[K_DISCHARGE_FLOOR * stride + lane], c[K_LIMIT_COLD * stride + lane],
-            c[K_LIMIT_WARM * stride + lane], c[K_DISCHARGE_COLD * stride + lane],
-        )  # fmt: skip
-    else:
-        charge_W = math.inf
-        discharge_W = math.inf
     return (
         mode, btms_heat, btms_elec, ua_total, ua_temp_sum, force, current, feasible, u_oc,
-        r_batt, r_heat, factor, rho, charge_W, discharge_W,
+        r_batt, r_heat, factor, rho,
     )  # fmt: skip
 
 
-def row_limits(current, feasible, u_oc, r_batt, charge_W, discharge_W, branches):
-    """The BMS limits of :func:`row_at` on the current of :func:`row_demand`: ``(current,
-    feasible, limit)``. With ``branches`` (a constant of the caller) the limits' two roots
-    are skipped where :func:`within_limits` holds (the same result). A lane whose current
-    :func:`within_limits` holds gets ``(current, feasible, LIMIT_NONE)`` either way: the
-    lock-step lanes skip this call for a block whose every lane is within the limits."""
+def row_limits(c, stride, lane, current, feasible, u_oc, r_batt, soc, temperature, branches):
+    """The BMS limits of :func:`row_at` (:func:`charge_limit`, :func:`discharge_limit` at the
+    row's SOC and temperature) on the current of :func:`row_demand`: ``(current, feasible,
+    limit)``. With ``branches`` (a constant of the caller) the limits' two roots are skipped
+    where :func:`within_limits` holds (the same result). Where :func:`within_limit_bounds`
+    holds, this returns ``(current, feasible, LIMIT_NONE)``: the lock-step lanes skip the
+    call for a block whose every active lane is within the bounds."""
+    charge_W = charge_limit(
+        soc, temperature, c[K_CHARGE_W * stride + lane], c[K_CHARGE_TAPER * stride + lane],
+        c[K_LIMIT_COLD * stride + lane], c[K_LIMIT_WARM * stride + lane],
+        c[K_CHARGE_COLD * stride + lane],
+    )  # fmt: skip
+    discharge_W = discharge_limit(
+        soc, temperature, c[K_DISCHARGE_W * stride + lane],
+        c[K_DISCHARGE_TAPER * stride + lane], c[K_SOC_FLOOR * stride + lane],
+        c[K_DISCHARGE_FLOOR * stride + lane], c[K_LIMIT_COLD * stride + lane],
+        c[K_LIMIT_WARM * stride + lane], c[K_DISCHARGE_COLD * stride + lane],
+    )  # fmt: skip
     if branches and within_limits(current, u_oc, r_batt, charge_W, discharge_W):
         limit = LIMIT_NONE  # what limit_current gives here, without its two roots
     else:
