@@ -58,7 +58,13 @@ FASTMATH: dict[str, set[str]] = {"magnitude": {"reassoc"}}
 #: The functions of a kernel module that its kernels call (compiled with them, not inlined).
 HELPERS: dict[str, tuple[str, ...]] = {
     "evtherm.engine.loop": ("run", "batch_run"),
-    "evtherm.engine.lanes": ("lanes_step", "load_segment", "lanes_block"),
+    "evtherm.engine.lanes": (
+        "lanes_step",
+        "load_segment",
+        "same_input",
+        "load_ambient",
+        "lanes_block",
+    ),
     "evtherm.engine.online": ("_advance_state", "_row_into"),
     "evtherm.identify.thermal": ("_dphi",),
     "evtherm.engine.arrays": (),
@@ -461,11 +467,11 @@ INLINE_MODULES = ("evtherm.engine.lanes",)
 #: row, too large for its threshold: a call per step with the row's 24 arguments and 14
 #: results through memory, and reference counts of the constants' array (docs/performance.md,
 #: "Session 5").
-#: ``row_at``'s three parts (:func:`.step.row_demand`, ``row_limits``, ``row_finish``, which
-#: the lanes call one loop each) are inlined into it alike, so that the loop's row is one
-#: piece of code as before the split.
+#: ``row_at``'s parts (:func:`.step.ambient_terms`, ``row_demand``, ``row_limits``,
+#: ``row_finish``, which the lanes call apart) are inlined into it alike, so that the loop's
+#: row is one piece of code as before the split.
 INLINE_INTO: dict[str, tuple[str, ...]] = {
-    "evtherm.engine.loop": ("row_at", "row_demand", "row_limits", "row_finish")
+    "evtherm.engine.loop": ("row_at", "ambient_terms", "row_demand", "row_limits", "row_finish")
 }
 
 

@@ -112,6 +112,7 @@ from .layout import (
 from .loop import batch_run
 from .step import (
     advance,
+    ambient_terms,
     below_cutoff,
     cabin_eta,
     cabin_phi,
@@ -175,8 +176,9 @@ LANES = 64
     L_RSOC_K, L_RSOC_F, L_RSOC_S, L_RSOC_LOW, L_RSOC_HIGH,
     L_UA_TOTAL, L_UA_SUM, L_FEASIBLE, L_R_BATT, L_R_HEAT,
     L_CABIN_NEXT, L_LOOP_NEXT, L_INTERIOR_NEXT,
-) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 89) * LANES, LANES)  # fmt: skip
-N_LANE_ROWS = N_CONSTANTS + 89
+    L_AMB_RHO, L_AMB_DRAG, L_AMB_ROLLING, L_AMB_LOAD_A, L_AMB_LOAD_C,
+) = range(N_CONSTANTS * LANES, (N_CONSTANTS + 94) * LANES, LANES)  # fmt: skip
+N_LANE_ROWS = N_CONSTANTS + 94
 #: The ``cabin`` version of :func:`lanes_step`: no cabin, a cabin, a cabin with its heater loop
 #: in some lane (``hvac.heater_loop``).
 CABIN_NONE = 0
@@ -341,8 +343,9 @@ def lanes_step(
         (mode, btms_heat, btms_elec, ua_total, ua_temp_sum, force, current, feasible, u_oc,
          r_batt, r_heat, r_factor, rho) = row_demand(
             w, LANES, k, mode, temperature, soc, u_curve, w[K_I0 * LANES + k], speed, accel,
-            sin_g, cos_g, wind, extra, ambient, pressure, btms, not lean, resistive, not lean,
-            soc_f,
+            sin_g, cos_g, wind, extra, ambient, btms, not lean, resistive, not lean, soc_f,
+            w[L_AMB_RHO + k], w[L_AMB_DRAG + k], w[L_AMB_ROLLING + k], w[L_AMB_LOAD_A + k],
+            w[L_AMB_LOAD_C + k],
         )  # fmt: skip
         if not lean:
             # an active lane the limits may cut: not within the run's lower bounds of the
@@ -582,6 +585,27 @@ def lanes_step(
     return n_active, n_big, n_segment
 
 
+def same_input(a, b):
+    """True when the drive's input ``a`` certainly gives the results of ``b``: equal and not
+    zero (``-0.0 == 0.0``), or both NaN."""
+    return ((a == b) & (a != 0.0)) | ((a != a) & (b != b))
+
+
+def load_ambient(w, k, ambient_channel, pressure, lean):
+    """Lane ``k``'s :func:`.step.ambient_terms` at its ambient (its own, or the drive's
+    channel) and the drive's pressure, into its ``L_AMB_*`` rows."""
+    own = w[L_AMBIENT + k]
+    ambient = ambient_channel if w[L_USE_CHANNEL + k] != 0.0 else own
+    rho, drag, rolling, load_a, load_c = ambient_terms(
+        w, LANES, k, ambient, pressure, not lean, not lean
+    )
+    w[L_AMB_RHO + k] = rho
+    w[L_AMB_DRAG + k] = drag
+    w[L_AMB_ROLLING + k] = rolling
+    w[L_AMB_LOAD_A + k] = load_a
+    w[L_AMB_LOAD_C + k] = load_c
+
+
 def load_segment(w, k, ocv_all, offset, n):
     """Lane ``k``'s table segments for its SOC: the voltage's (see ``table`` in
     :func:`lanes_step`) and the resistance-SOC factor's (:func:`.step.soc_segment`)."""
@@ -718,6 +742,8 @@ def lanes_block(
     distance_km = 0.0
     n_segment = 0
     cabin_dt = math.nan  # the step of the lanes' cabin phi (L_CAB_PHI)
+    ambient_prev = math.nan  # the inputs of the lanes' L_AMB_* rows
+    pressure_prev = math.nan
     for j in range(n):
         distance[j] = distance_km
         if n_segment > 0:
@@ -727,6 +753,16 @@ def lanes_block(
         g = a + j
         last = j == n - 1
         dt = 0.0 if last else t[j + 1] - t[j]
+        ambient_j = ambient_all[g]
+        pressure_j = pressure_all[g]
+        if j == 0 or not (
+            same_input(ambient_j, ambient_prev) and same_input(pressure_j, pressure_prev)
+        ):
+            # the ambient's terms of the row: once for a run of constant ambient and pressure
+            for k in range(LANES):
+                load_ambient(w, k, ambient_j, pressure_j, lean)
+            ambient_prev = ambient_j
+            pressure_prev = pressure_j
         if cabin and dt != cabin_dt:
             for k in range(LANES):
                 w[L_CAB_PHI + k] = cabin_phi(cabin_eta(w, LANES, k), dt, exact)

@@ -261,7 +261,8 @@ STEP_FUNCTIONS = (
     "min_of", "max_of", "phi_series", "phi", "temperature_step", "segment_index", "interp_segment",
     "interp_offset", "thermostat", "btms_terms", "traction_force", "traction_power",
     "battery_demand", "solve_current", "cv_clip", "terminal_voltage", "heat_coefficients",
-    "run_constants", "row", "row_at", "row_demand", "row_limits", "row_finish", "advance",
+    "run_constants", "row", "row_at", "ambient_terms", "row_demand", "row_limits", "row_finish",
+    "advance",
     "distance_step",
     # responses to temperature and load (issue 11)
     "exp_small", "two_to", "resistance_factor", "soc_knot", "soc_factor", "soc_segment",
@@ -1361,13 +1362,18 @@ def row_at(
 
     The row in its three parts, which the lock-step lanes call one loop over the block's lanes
     each (so that a block skips the limits' roots when every lane is within them):
-    :func:`row_demand` (to the current before the limits), :func:`row_limits` (the BMS
+    :func:`row_demand` (to the current before the limits, with :func:`ambient_terms`, which
+    the lanes compute only when the ambient or the pressure changes), :func:`row_limits` (the BMS
     limits, when ``responsive``), :func:`row_finish` (measured current, constant-voltage
     clip, terminal voltage, heat coefficients)."""
+    rho, drag, rolling, load_a, load_c = ambient_terms(
+        c, stride, lane, ambient, pressure, general, responsive
+    )
     (mode, btms_heat, btms_elec, ua_total, ua_temp_sum, force, current, feasible, u_oc, r_batt,
      r_heat, factor, rho) = row_demand(
         c, stride, lane, mode, temperature, soc, u_oc, i0, speed, accel, sin_grade, cos_grade,
-        wind, extra_W, ambient, pressure, btms_enable, general, resistive, responsive, soc_f,
+        wind, extra_W, ambient, btms_enable, general, resistive, responsive, soc_f, rho, drag,
+        rolling, load_a, load_c,
     )  # fmt: skip
     if responsive:
         current, feasible, limit = row_limits(
@@ -1385,55 +1391,21 @@ def row_at(
     )  # fmt: skip
 
 
-def row_demand(
-    c, stride, lane, mode, temperature, soc, u_oc, i0, speed, accel, sin_grade, cos_grade, wind,
-    extra_W, ambient, pressure, btms_enable, general, resistive, responsive, soc_f,
-):  # fmt: skip
-    """The first part of :func:`row_at`: thermostat and BTMS, the responses' factors, the
-    force, the power asked of the pack and its current before the BMS limits.
-
-    Returns ``(mode, btms_heat_W, btms_elec_W, ua_total, ua_temp_sum, force_N, current_A,
-    feasible, u_oc_V, r_batt, r_heat, resistance_factor, air_density)``."""
-    ua = c[K_UA * stride + lane]
+def ambient_terms(c, stride, lane, ambient, pressure, general, responsive):
+    """The terms of :func:`row_demand` that depend on the ambient and the air pressure only:
+    ``(air_density, drag_factor, rolling_weight, load_a, load_c)`` (the air density from the
+    ambient, the drag factor and the road-load ``C`` at it, the rolling resistance in the cold
+    for ``M g mu`` and the road-load ``A``). Per run for a run of constant ambient and
+    pressure: the lock-step lanes compute them when these change, not every step."""
     if general:
-        mode = thermostat(
-            mode, temperature, btms_enable, c[K_HEAT_ON * stride + lane],
-            c[K_HEAT_OFF * stride + lane], c[K_COOL_ON * stride + lane],
-            c[K_COOL_OFF * stride + lane],
-        )  # fmt: skip
-        btms_heat, btms_elec, ua_total, ua_temp_sum = btms_terms(
-            mode, ambient, ua, c[K_HEAT_W * stride + lane], c[K_HEAT_ELEC * stride + lane],
-            c[K_COOL_W * stride + lane], c[K_COOL_ELEC * stride + lane],
-            c[K_UA_COOL * stride + lane], c[K_UA_COOL_SINK * stride + lane],
-        )  # fmt: skip
-        road_load = c[K_ROAD * stride + lane] != 0.0
         load_a = c[K_LOAD_A * stride + lane]
-        load_b = c[K_LOAD_B * stride + lane]
         load_c = c[K_LOAD_C * stride + lane]
     else:
-        # the mode stays off
-        btms_heat, btms_elec, ua_total, ua_temp_sum = btms_terms(
-            MODE_OFF, ambient, ua, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        )
-        road_load = False
         load_a = 0.0
-        load_b = 0.0
         load_c = 0.0
     drag = c[K_DRAG * stride + lane]
     rolling = c[K_ROLLING * stride + lane]
-    r_batt = c[K_R_BATT * stride + lane]
-    r_heat = c[K_R_HEAT * stride + lane]
     if responsive:
-        # R(T, SOC) = R_ref f_T(T) f_SOC(SOC): one factor, at the row's T and SOC (x*1.0 is x)
-        arrhenius = resistance_factor(
-            temperature, c[K_EA_OVER_RG * stride + lane], c[K_INV_T_REF * stride + lane]
-        )
-        factor = arrhenius * soc_f
-        r_batt = r_batt * factor
-        r_heat = r_heat * factor
-        u_oc = ocv_at_temperature(
-            u_oc, temperature, c[K_OCV_SLOPE * stride + lane], c[K_T_REF * stride + lane]
-        )
         from_ambient = c[K_AIR_FROM_AMBIENT * stride + lane] != 0.0
         own_pressure = c[K_PRESSURE * stride + lane]
         rho_ambient = air_density(ambient, pressure if pressure == pressure else own_pressure)
@@ -1450,8 +1422,58 @@ def row_demand(
         rolling = rolling * cold
         load_a = load_a * cold
     else:
-        factor = 1.0
         rho = c[K_AIR_DENSITY * stride + lane]
+    return rho, drag, rolling, load_a, load_c
+
+
+def row_demand(
+    c, stride, lane, mode, temperature, soc, u_oc, i0, speed, accel, sin_grade, cos_grade, wind,
+    extra_W, ambient, btms_enable, general, resistive, responsive, soc_f, rho, drag, rolling,
+    load_a, load_c,
+):  # fmt: skip
+    """The first part of :func:`row_at`: thermostat and BTMS, the responses' factors, the
+    force, the power asked of the pack and its current before the BMS limits; ``rho``,
+    ``drag``, ``rolling``, ``load_a``, ``load_c`` are :func:`ambient_terms` at the row's
+    ambient and pressure.
+
+    Returns ``(mode, btms_heat_W, btms_elec_W, ua_total, ua_temp_sum, force_N, current_A,
+    feasible, u_oc_V, r_batt, r_heat, resistance_factor, air_density)``."""
+    ua = c[K_UA * stride + lane]
+    if general:
+        mode = thermostat(
+            mode, temperature, btms_enable, c[K_HEAT_ON * stride + lane],
+            c[K_HEAT_OFF * stride + lane], c[K_COOL_ON * stride + lane],
+            c[K_COOL_OFF * stride + lane],
+        )  # fmt: skip
+        btms_heat, btms_elec, ua_total, ua_temp_sum = btms_terms(
+            mode, ambient, ua, c[K_HEAT_W * stride + lane], c[K_HEAT_ELEC * stride + lane],
+            c[K_COOL_W * stride + lane], c[K_COOL_ELEC * stride + lane],
+            c[K_UA_COOL * stride + lane], c[K_UA_COOL_SINK * stride + lane],
+        )  # fmt: skip
+        road_load = c[K_ROAD * stride + lane] != 0.0
+        load_b = c[K_LOAD_B * stride + lane]
+    else:
+        # the mode stays off
+        btms_heat, btms_elec, ua_total, ua_temp_sum = btms_terms(
+            MODE_OFF, ambient, ua, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        )
+        road_load = False
+        load_b = 0.0
+    r_batt = c[K_R_BATT * stride + lane]
+    r_heat = c[K_R_HEAT * stride + lane]
+    if responsive:
+        # R(T, SOC) = R_ref f_T(T) f_SOC(SOC): one factor, at the row's T and SOC (x*1.0 is x)
+        arrhenius = resistance_factor(
+            temperature, c[K_EA_OVER_RG * stride + lane], c[K_INV_T_REF * stride + lane]
+        )
+        factor = arrhenius * soc_f
+        r_batt = r_batt * factor
+        r_heat = r_heat * factor
+        u_oc = ocv_at_temperature(
+            u_oc, temperature, c[K_OCV_SLOPE * stride + lane], c[K_T_REF * stride + lane]
+        )
+    else:
+        factor = 1.0
     force = traction_force(
         speed, accel, sin_grade, cos_grade, wind, road_load, c[K_INERTIA * stride + lane],
         c[K_WEIGHT * stride + lane], rolling, drag, load_a, load_b, load_c,
