@@ -179,9 +179,13 @@ def test_within_limit_bounds_only_where_the_limits_return_the_current(term):
         c = _limit_constants(scalars, vehicle)
         for _ in range(30):
             # states at and around the tapers, the floor, full, the derating's ends
+            ladders = [c[L.K_CHARGE_LADDER + 3 * i] for i in range(L.LIMIT_LADDER)] + [
+                c[L.K_DISCHARGE_LADDER + 3 * i] for i in range(L.LIMIT_LADDER)
+            ]
+            ladders = [x for x in ladders if math.isfinite(x)]
             soc = RNG.choice(
                 [c[L.K_CHARGE_TAPER], c[L.K_DISCHARGE_TAPER], c[L.K_SOC_FLOOR], 100.0,
-                 RNG.uniform(0.0, 100.0)]
+                 RNG.uniform(0.0, 100.0), RNG.choice(ladders) if ladders else 50.0]
             )  # fmt: skip
             soc = soc * (1.0 + RNG.choice([0.0, 1e-15, -1e-15, 1e-3, -1e-3]))
             temperature = RNG.choice(
@@ -218,5 +222,10 @@ def test_within_limit_bounds_only_where_the_limits_return_the_current(term):
     assert not bounds(c, 1, 0, -5.0, 360.0, 0.1, 100.0, 20.0)  # any regen at full
     assert bounds(c, 1, 0, 100.0, 360.0, 0.1, 50.0, -5.0)  # 35 kW discharge, cold
     assert not bounds(c, 1, 0, 100.0, 360.0, 0.1, c[L.K_SOC_FLOOR], -5.0)  # at the floor
+    # within the charge taper (90-100 %): at 95 % the limit is half of 50 kW, the ladder's
+    # level 1/2 holds there; at 96 % only its level 1/4
+    assert bounds(c, 1, 0, -55.0, 360.0, 0.1, 95.0, 20.0)  # 20 kW regen
+    assert not bounds(c, 1, 0, -55.0, 360.0, 0.1, 96.0, 20.0)
+    assert bounds(c, 1, 0, -30.0, 360.0, 0.1, 96.0, 20.0)  # 11 kW
     assert not bounds(c, 1, 0, 10.0, 360.0, 0.1, math.nan, 20.0)
     assert not bounds(c, 1, 0, 10.0, 360.0, 0.1, 50.0, math.nan)

@@ -387,7 +387,13 @@ K_RSOC_S0 = K_RSOC_F0 + RSOC_POINTS
     K_CHARGE_LOW_WARM, K_CHARGE_LOW_COLD, K_CHARGE_LOW_TAPER, K_DISCHARGE_LOW_FULL_WARM,
     K_DISCHARGE_LOW_FULL_COLD, K_DISCHARGE_LOW_FLOOR_WARM, K_DISCHARGE_LOW_FLOOR_COLD,
 ) = range(K_N_LL + 1, K_N_LL + 8)  # fmt: skip
-N_CONSTANTS = K_DISCHARGE_LOW_FLOOR_COLD + 1
+#: ... and a ladder of ``LIMIT_LADDER`` shares within each taper (share ``(i + 1)/4``): per
+#: level the SOC threshold, the bound warm and cold (the charge limit at or below the
+#: threshold, the discharge limit at or above it)
+LIMIT_LADDER = 3
+K_CHARGE_LADDER = K_DISCHARGE_LOW_FLOOR_COLD + 1
+K_DISCHARGE_LADDER = K_CHARGE_LADDER + 3 * LIMIT_LADDER
+N_CONSTANTS = K_DISCHARGE_LADDER + 3 * LIMIT_LADDER
 
 
 # --------------------------------------------------------------------------------------------

@@ -71,6 +71,7 @@ from .layout import (
     K_CAB_UA,
     K_CABIN,
     K_CHARGE_COLD,
+    K_CHARGE_LADDER,
     K_CHARGE_LOW_COLD,
     K_CHARGE_LOW_TAPER,
     K_CHARGE_LOW_WARM,
@@ -85,6 +86,7 @@ from .layout import (
     K_DET_A,
     K_DISCHARGE_COLD,
     K_DISCHARGE_FLOOR,
+    K_DISCHARGE_LADDER,
     K_DISCHARGE_LOW_FLOOR_COLD,
     K_DISCHARGE_LOW_FLOOR_WARM,
     K_DISCHARGE_LOW_FULL_COLD,
@@ -161,6 +163,7 @@ from .layout import (
     K_UA_COOL_SINK,
     K_V_MAX,
     K_WEIGHT,
+    LIMIT_LADDER,
     LIMIT_NONE,
     LIMIT_REGEN,
     LIMIT_TRACE_MISS,
@@ -268,7 +271,8 @@ STEP_FUNCTIONS = (
     "exp_small", "two_to", "resistance_factor", "soc_knot", "soc_factor", "soc_segment",
     "soc_factor_segment", "ocv_at_temperature", "pressure_at_elevation", "air_density",
     "rolling_factor", "drive_power", "derating", "charge_limit", "discharge_limit",
-    "current_at_power", "limit_current", "within_limits", "limit_bounds", "within_limit_bounds",
+    "current_at_power", "limit_current", "within_limits", "limit_bounds", "limit_ladder",
+    "within_limit_bounds",
     "below_cutoff", "responsive_terms",
     # the cabin and its climate control (issue 12)
     "hvac_cop", "cabin_terms", "cabin_eta", "cabin_phi", "cabin_step",
@@ -800,6 +804,43 @@ def limit_bounds(charge_W, discharge_W, charge_cold, discharge_cold, floor_fract
     return c_warm, c_cold, c_taper, d_full_warm, d_full_cold, d_floor_warm, d_floor_cold
 
 
+#: The smallest taper span [% SOC] for which :func:`limit_ladder` gives levels: the rounding of
+#: a level's SOC threshold (1e-14 of 100 %) is then below 1e-11 of its share.
+LADDER_MIN_SPAN = 1e-3
+
+
+def limit_ladder(c, stride, lane, charge_W, discharge_W, charge_taper, discharge_taper,
+                 floor_pct, charge_cold, discharge_cold, floor_fraction):  # fmt: skip
+    """The ladders of :func:`within_limit_bounds` (once per run, into ``c``): within the charge
+    taper (``taper < SOC < 100``) the charge share ``(100 - SOC)/span`` is at least ``f`` at
+    and below ``100 - span*f``; within the discharge taper (``floor < SOC < taper``) the
+    discharge share ``ff + (1 - ff)(SOC - floor)/span`` is at least ``ff + (1 - ff) f`` at and
+    above ``floor + span*f``; for ``f = 1/4, 1/2, 3/4``, each bound warm and cold, and
+    ``LIMIT_BOUND_MARGIN`` below the product (which covers the thresholds' rounding for a span
+    of at least ``LADDER_MIN_SPAN``). No level (threshold at -inf, +inf) for a shorter span, a
+    step, no limit or fractions outside 0-1."""
+    low = 1.0 - LIMIT_BOUND_MARGIN
+    sound = (
+        (charge_cold >= 0.0) & (charge_cold <= 1.0) & (discharge_cold >= 0.0)
+        & (discharge_cold <= 1.0) & (floor_fraction >= 0.0) & (floor_fraction <= 1.0)
+    )  # fmt: skip
+    span_c = 100.0 - charge_taper
+    span_d = discharge_taper - floor_pct
+    ladder_c = sound & (charge_W > 0.0) & (span_c >= LADDER_MIN_SPAN)
+    ladder_d = sound & (discharge_W > 0.0) & (span_d >= LADDER_MIN_SPAN)
+    for i in range(LIMIT_LADDER):
+        f = (i + 1.0) / (LIMIT_LADDER + 1.0)
+        at = (K_CHARGE_LADDER + 3 * i) * stride + lane
+        c[at] = 100.0 - span_c * f if ladder_c else -math.inf
+        c[at + stride] = charge_W * f * low
+        c[at + 2 * stride] = charge_W * f * charge_cold * low
+        share = floor_fraction + (1.0 - floor_fraction) * f
+        at = (K_DISCHARGE_LADDER + 3 * i) * stride + lane
+        c[at] = floor_pct + span_d * f if ladder_d else math.inf
+        c[at + stride] = discharge_W * share * low
+        c[at + 2 * stride] = discharge_W * share * discharge_cold * low
+
+
 def within_limit_bounds(c, stride, lane, current, u_oc, r_batt, soc_pct, temperature_C):
     """True when :func:`within_limits` certainly holds for the limits of this state
     (:func:`charge_limit`, :func:`discharge_limit` at ``soc_pct``, ``temperature_C``), found
@@ -814,7 +855,15 @@ def within_limit_bounds(c, stride, lane, current, u_oc, r_batt, soc_pct, tempera
     charge_cold = c[K_CHARGE_LOW_COLD * stride + lane]
     charge_taper = c[K_CHARGE_LOW_TAPER * stride + lane]
     charge_below = charge_warm if warm else charge_cold
-    charge_low = charge_below if below_taper else charge_taper
+    # within the taper: the highest level of the ladder whose threshold the SOC is at or below
+    charge_ladder = charge_taper
+    for i in range(LIMIT_LADDER):
+        at = (K_CHARGE_LADDER + 3 * i) * stride + lane
+        level_warm = c[at + stride]
+        level_cold = c[at + 2 * stride]
+        level = level_warm if warm else level_cold
+        charge_ladder = level if soc_pct <= c[at] else charge_ladder
+    charge_low = charge_below if below_taper else charge_ladder
     full = (soc_pct >= c[K_DISCHARGE_TAPER * stride + lane]) & (
         soc_pct > c[K_SOC_FLOOR * stride + lane]
     )
@@ -824,7 +873,14 @@ def within_limit_bounds(c, stride, lane, current, u_oc, r_batt, soc_pct, tempera
     floor_cold = c[K_DISCHARGE_LOW_FLOOR_COLD * stride + lane]
     discharge_full = full_warm if warm else full_cold
     discharge_floor = floor_warm if warm else floor_cold
-    discharge_low = discharge_full if full else discharge_floor
+    discharge_ladder = discharge_floor
+    for i in range(LIMIT_LADDER):
+        at = (K_DISCHARGE_LADDER + 3 * i) * stride + lane
+        level_warm = c[at + stride]
+        level_cold = c[at + 2 * stride]
+        level = level_warm if warm else level_cold
+        discharge_ladder = level if soc_pct >= c[at] else discharge_ladder
+    discharge_low = discharge_full if full else discharge_ladder
     state = (soc_pct == soc_pct) & (temperature_C == temperature_C)
     return state & within_limits(current, u_oc, r_batt, charge_low, discharge_low)
 
@@ -1211,6 +1267,12 @@ def run_constants(scalars, vehicle, c, stride, lane):
      c[K_DISCHARGE_LOW_FLOOR_COLD * stride + lane]) = limit_bounds(
         scalars[P_CHARGE_LIMIT_W], scalars[P_DISCHARGE_LIMIT_W], scalars[P_CHARGE_COLD_FRACTION],
         scalars[P_DISCHARGE_COLD_FRACTION], scalars[P_DISCHARGE_FLOOR_FRACTION],
+    )  # fmt: skip
+    limit_ladder(
+        c, stride, lane, scalars[P_CHARGE_LIMIT_W], scalars[P_DISCHARGE_LIMIT_W],
+        scalars[P_CHARGE_TAPER], scalars[P_DISCHARGE_TAPER], scalars[P_SOC_FLOOR],
+        scalars[P_CHARGE_COLD_FRACTION], scalars[P_DISCHARGE_COLD_FRACTION],
+        scalars[P_DISCHARGE_FLOOR_FRACTION],
     )  # fmt: skip
     # the resistance against SOC: points, factors, and the slope of the segment at each point
     c[K_RSOC_ON * stride + lane] = 1.0 if scalars[P_RSOC_ON] != 0.0 else 0.0
