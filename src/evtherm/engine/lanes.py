@@ -150,8 +150,11 @@ def literally(value):
 
 #: Runs advanced in lock-step. A block of ``LANES`` runs on one drive shares the time loop; the
 #: inner loop over the block's runs is branch-free, so LLVM vectorises it (SIMD across runs).
-#: 64 lanes keep a block's working set (about 36 KiB) in L1/L2.
-LANES = 64
+#: 16 lanes keep a block's working set (its ``N_LANE_ROWS`` rows of 16 floats, about 31 KiB)
+#: within a core's L1 data cache (48 KiB here); 64 lanes (113 KiB) ran from L2: 16 lanes are
+#: 1.2-1.6x faster per lane-step, 32 lanes between, 8 lanes slower (the block's work per step
+#: outside the lanes' loops; docs/performance.md, "Session 6").
+LANES = 16
 
 #: Rows of a block's working array, flat: lane ``k`` of row ``L_X`` is ``w[L_X + k]`` (the
 #: constants are row offsets, multiples of ``LANES``, so that LLVM sees constant distances
