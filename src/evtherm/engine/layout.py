@@ -389,7 +389,8 @@ K_RSOC_S0 = K_RSOC_F0 + RSOC_POINTS
 ) = range(K_N_LL + 1, K_N_LL + 8)  # fmt: skip
 #: ... and a ladder of ``LIMIT_LADDER`` shares within each taper (share ``(i + 1)/4``): per
 #: level the SOC threshold, the bound warm and cold (the charge limit at or below the
-#: threshold, the discharge limit at or above it)
+#: threshold, the discharge limit at or above it; engine.step.within_limit_bounds writes the
+#: three levels out)
 LIMIT_LADDER = 3
 K_CHARGE_LADDER = K_DISCHARGE_LOW_FLOOR_COLD + 1
 K_DISCHARGE_LADDER = K_CHARGE_LADDER + 3 * LIMIT_LADDER

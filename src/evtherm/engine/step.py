@@ -272,7 +272,7 @@ STEP_FUNCTIONS = (
     "soc_factor_segment", "ocv_at_temperature", "pressure_at_elevation", "air_density",
     "rolling_factor", "drive_power", "derating", "charge_limit", "discharge_limit",
     "current_at_power", "limit_current", "within_limits", "limit_bounds", "limit_ladder",
-    "within_limit_bounds",
+    "ladder_level", "within_limit_bounds",
     "below_cutoff", "responsive_terms",
     # the cabin and its climate control (issue 12)
     "hvac_cop", "cabin_terms", "cabin_eta", "cabin_phi", "cabin_step",
@@ -841,6 +841,15 @@ def limit_ladder(c, stride, lane, charge_W, discharge_W, charge_taper, discharge
         c[at + 2 * stride] = discharge_W * share * discharge_cold * low
 
 
+def ladder_level(value, reached, warm, c, at, stride):
+    """One level of :func:`limit_ladder` at ``c[at]`` (threshold, bound warm, bound cold):
+    its bound when ``reached`` (the SOC on its side of the threshold), else ``value``."""
+    level_warm = c[at + stride]
+    level_cold = c[at + 2 * stride]
+    level = level_warm if warm else level_cold
+    return level if reached else value
+
+
 def within_limit_bounds(c, stride, lane, current, u_oc, r_batt, soc_pct, temperature_C):
     """True when :func:`within_limits` certainly holds for the limits of this state
     (:func:`charge_limit`, :func:`discharge_limit` at ``soc_pct``, ``temperature_C``), found
@@ -856,13 +865,13 @@ def within_limit_bounds(c, stride, lane, current, u_oc, r_batt, soc_pct, tempera
     charge_taper = c[K_CHARGE_LOW_TAPER * stride + lane]
     charge_below = charge_warm if warm else charge_cold
     # within the taper: the highest level of the ladder whose threshold the SOC is at or below
-    charge_ladder = charge_taper
-    for i in range(LIMIT_LADDER):
-        at = (K_CHARGE_LADDER + 3 * i) * stride + lane
-        level_warm = c[at + stride]
-        level_cold = c[at + 2 * stride]
-        level = level_warm if warm else level_cold
-        charge_ladder = level if soc_pct <= c[at] else charge_ladder
+    # (written out: a loop here kept the lanes' loop from vectorising, 0.5x)
+    at = K_CHARGE_LADDER * stride + lane
+    charge_ladder = ladder_level(charge_taper, soc_pct <= c[at], warm, c, at, stride)
+    at += 3 * stride
+    charge_ladder = ladder_level(charge_ladder, soc_pct <= c[at], warm, c, at, stride)
+    at += 3 * stride
+    charge_ladder = ladder_level(charge_ladder, soc_pct <= c[at], warm, c, at, stride)
     charge_low = charge_below if below_taper else charge_ladder
     full = (soc_pct >= c[K_DISCHARGE_TAPER * stride + lane]) & (
         soc_pct > c[K_SOC_FLOOR * stride + lane]
@@ -873,13 +882,12 @@ def within_limit_bounds(c, stride, lane, current, u_oc, r_batt, soc_pct, tempera
     floor_cold = c[K_DISCHARGE_LOW_FLOOR_COLD * stride + lane]
     discharge_full = full_warm if warm else full_cold
     discharge_floor = floor_warm if warm else floor_cold
-    discharge_ladder = discharge_floor
-    for i in range(LIMIT_LADDER):
-        at = (K_DISCHARGE_LADDER + 3 * i) * stride + lane
-        level_warm = c[at + stride]
-        level_cold = c[at + 2 * stride]
-        level = level_warm if warm else level_cold
-        discharge_ladder = level if soc_pct >= c[at] else discharge_ladder
+    at = K_DISCHARGE_LADDER * stride + lane
+    discharge_ladder = ladder_level(discharge_floor, soc_pct >= c[at], warm, c, at, stride)
+    at += 3 * stride
+    discharge_ladder = ladder_level(discharge_ladder, soc_pct >= c[at], warm, c, at, stride)
+    at += 3 * stride
+    discharge_ladder = ladder_level(discharge_ladder, soc_pct >= c[at], warm, c, at, stride)
     discharge_low = discharge_full if full else discharge_ladder
     state = (soc_pct == soc_pct) & (temperature_C == temperature_C)
     return state & within_limits(current, u_oc, r_batt, charge_low, discharge_low)
