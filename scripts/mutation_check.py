@@ -741,6 +741,10 @@ MUTANTS = [
       "            if every or responsive:\n",
       "            if every:\n",
       "the per-run kernel leaves the responses' rows unwritten in a run that has them"),
+    m("K06", "versions", LOOP,
+      "    resistive = c[K_R_BATT] != 0.0\n",
+      "    resistive = c[K_R_BATT] == 0.0\n",
+      "the one-run loop skips the current's root for a pack with a resistance"),
 ]  # fmt: skip
 
 

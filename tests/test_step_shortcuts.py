@@ -131,3 +131,41 @@ def test_within_limits_only_where_limit_current_returns_the_current(term):
     assert not within(-150.0, 360.0, 0.1, 150.0 * 370.0, math.inf)
     assert not within(1900.0, 360.0, 0.1, math.inf, math.inf)
     assert not within(math.nan, 360.0, 0.1, math.inf, math.inf)
+
+
+def test_row_without_a_resistance_skips_the_root_to_the_same_bits(term):
+    """The one-run loop passes ``resistive = (battery.resistance_ohm != 0)``: at R = 0 the row
+    takes Eq. 11 (``i = i_0 + P/U_oc``) without the quadratic's root and the constant-voltage
+    clip. Every one of the row's results must be the resistive row's, to the bit, with and
+    without the responses to temperature and load (R(T, SOC) scales R = 0 to 0), for drive,
+    regen and charge demands; and with R > 0 the two rows differ (the flag is not idle)."""
+    row = term("row")
+
+    def constants(values):
+        p = load_params("nissan-leaf-2013").with_values(values)
+        c = np.empty(N_CONSTANTS)
+        step.run_constants(pack_scalars(p), pack_vehicle(p), c, 1, 0)
+        return c
+
+    off = {"battery.resistance_ohm": 0.0}
+    lean = {**off, "battery.activation_energy_J_mol": 0.0, "battery.charge_power_limit_W": 0.0,
+            "battery.discharge_power_limit_W": 0.0, "battery.cutoff_voltage_V": 0.0}  # fmt: skip
+    compared = 0
+    for values, responsive in ((off, True), (lean, False)):
+        c = constants(values)
+        for _ in range(400):
+            args = (
+                c, 1, 0, 0, RNG.uniform(-20.0, 45.0), RNG.uniform(0.0, 100.0),
+                RNG.uniform(330.0, 400.0), RNG.uniform(0.0, 10.0), RNG.uniform(0.0, 35.0),
+                RNG.uniform(-3.0, 3.0), 0.0, 1.0, 0.0, RNG.choice([0.0, -30e3, 2e3]),
+                RNG.uniform(-20.0, 35.0), math.nan, 1.0, 0.0, False, True,
+            )  # fmt: skip
+            with_root = row(*args, True, responsive, 0.0)
+            without = row(*args, False, responsive, 0.0)
+            assert [bits(float(x)) for x in with_root] == [bits(float(x)) for x in without], args
+            compared += 1
+    assert compared == 800
+    c = constants({})  # the preset's R > 0: the root matters
+    args = (c, 1, 0, 0, 25.0, 80.0, 380.0, 1.0, 20.0, 1.0, 0.0, 1.0, 0.0, 0.0, 20.0, math.nan,
+            1.0, 0.0, False, True)  # fmt: skip
+    assert row(*args, True, True, 0.0)[4] != row(*args, False, True, 0.0)[4]

@@ -25,6 +25,7 @@ from .layout import (
     K_INTERIOR,
     K_LOOP,
     K_LOOP_INITIAL,
+    K_R_BATT,
     K_RESPONSIVE,
     K_ROAD,
     K_SOC_FLOOR,
@@ -219,6 +220,7 @@ def run(
     # step.row leaves out the thermostat and the road-load form (their results are known)
     general = not (c[K_HEAT_ON] == -math.inf and c[K_COOL_ON] == math.inf and c[K_ROAD] == 0.0)
     exact = integrator == INTEGRATOR_EXACT
+    resistive = c[K_R_BATT] != 0.0
     stop_infeasible = on_infeasible == ON_INFEASIBLE_STOP
     # the cabin (issue 12): its state, soaked at the first ambient unless set
     cabin = c[K_CABIN] != 0.0
@@ -348,7 +350,7 @@ def run(
          u_oc, r_factor, rho, limit) = row_at(
             c, 1, 0, mode, temperature, soc, u_curve, aux_current_A[j * aux_stride], speed,
             accel_mps2[j], sin_grade[g], cos_grade[g], wind_mps[g], extra, ambient, pressure,
-            btms_enable[j * btms_stride], measured, use_measured, general, True, responsive,
+            btms_enable[j * btms_stride], measured, use_measured, general, resistive, responsive,
             heat, soc_f, True,
         )  # fmt: skip
         if not feasible:
