@@ -766,9 +766,10 @@ _TRUE = np.ones(1, dtype=bool)
 def _grade_channels(n: int, grade, wind):
     """A drive's grade and wind (None, or one value per sample) as the loop's channels: their
     sine, cosine and wind, with one shared stride, 0 when both are constant."""
-    if grade is not None and not np.any(grade):
+    # count_nonzero: np.any's answer (NaN counts as nonzero) at a third of its cost on UDDS
+    if grade is not None and not np.count_nonzero(grade):
         grade = None
-    if wind is not None and not np.any(wind):
+    if wind is not None and not np.count_nonzero(wind):
         wind = None
     if grade is None and wind is None:
         return _ZERO, _ONE, _ZERO, 0
