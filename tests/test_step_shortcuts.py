@@ -169,3 +169,33 @@ def test_row_without_a_resistance_skips_the_root_to_the_same_bits(term):
     args = (c, 1, 0, 0, 25.0, 80.0, 380.0, 1.0, 20.0, 1.0, 0.0, 1.0, 0.0, 0.0, 20.0, math.nan,
             1.0, 0.0, False, True)  # fmt: skip
     assert row(*args, True, True, 0.0)[4] != row(*args, False, True, 0.0)[4]
+
+
+def test_kept_voltage_segment_gives_interp_offset_bits(term):
+    """The one-run loop keeps the voltage table's segment while ``k <= pos < k + 1``
+    (``in_segment``) and interpolates in it (``interp_segment``): at every SOC of a walk that
+    crosses segments both ways, reaches both ends, goes beyond them and through NaN, the value
+    must be ``interp_offset``'s to the bit. A uniform table's interpolation is also checked
+    against NumPy's ``interp`` (an independent implementation) where the position is exact."""
+    interp, position = term("interp_offset"), term("table_position")
+    segment, inside, at = term("table_segment"), term("in_segment"), term("interp_segment")
+    for n in (2, 3, 21, 101):
+        table = np.sort(RNG.uniform(300.0, 420.0, n))
+        walk = np.concatenate([
+            np.linspace(100.0, 0.0, 997), np.linspace(0.0, 100.0, 1013),
+            RNG.uniform(-10.0, 110.0, 500), [100.0, 100.0 + 1e-13, -0.0, 0.0, 5e-324, math.nan,
+                                              50.0, math.inf, -math.inf, 100.0 / (n - 1)],
+        ])  # fmt: skip
+        k, v0, v1 = math.nan, table[0], table[0]
+        reloads = 0
+        for soc in walk:
+            pos = position(soc, n)
+            if not inside(pos, k):
+                k, v0, v1 = segment(table, 0, n, pos)
+                reloads += 1
+            got = at(pos, n - 1, k, table[0], table[-1], v0, v1)
+            assert bits(got) == bits(interp(table, 0, n, soc)), (n, soc)
+        assert reloads < len(walk) // 2  # the segment is kept most of the walk
+        grid = np.linspace(0.0, 100.0, n)
+        for soc in (0.0, 100.0, *RNG.uniform(-5.0, 105.0, 50)):
+            assert interp(table, 0, n, soc) == pytest.approx(np.interp(soc, grid, table), rel=1e-14)

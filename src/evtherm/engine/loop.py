@@ -115,7 +115,8 @@ from .step import (
     cabin_step,
     cabin_terms,
     distance_step,
-    interp_offset,
+    in_segment,
+    interp_segment,
     loop_phi,
     loop_step,
     loop_terms,
@@ -128,6 +129,8 @@ from .step import (
     run_constants,
     soc_factor_segment,
     soc_segment,
+    table_position,
+    table_segment,
 )
 
 #: ``range`` in plain Python; :mod:`.compile` gives the compiled kernels ``numba.prange``.
@@ -312,10 +315,21 @@ def run(
     # the resistance-SOC table's point of the current SOC (step.soc_segment), looked up again
     # when the SOC leaves its interval: one point a step instead of the table's twelve
     soc_k, factor_k, slope_k, soc_low, soc_high = soc_segment(c, 1, 0, soc)
+    # the voltage table's segment of the current SOC (step.table_segment), kept while the SOC
+    # stays in it: the table look-up off the chain from one SOC to the next
+    ocv_first = ocv_table_V[0]
+    ocv_last = ocv_table_V[n_ocv - 1]
+    ocv_k, ocv_v0, ocv_v1 = math.nan, ocv_first, ocv_first
     for j in range(n):
         g = j * grade_stride
         speed = speed_mps[j]
-        u_curve = interp_offset(ocv_table_V, 0, n_ocv, soc)
+        if n_ocv == 1:
+            u_curve = ocv_first
+        else:
+            pos = table_position(soc, n_ocv)
+            if not in_segment(pos, ocv_k):
+                ocv_k, ocv_v0, ocv_v1 = table_segment(ocv_table_V, 0, n_ocv, pos)
+            u_curve = interp_segment(pos, n_ocv - 1, ocv_k, ocv_first, ocv_last, ocv_v0, ocv_v1)
         measured = measured_current_A[j] if use_measured else 0.0
         ambient = ambient_C[j * ambient_stride]
         pressure = pressure_Pa[j * pressure_stride]

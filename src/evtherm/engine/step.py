@@ -252,7 +252,8 @@ KM_PER_M = 1.0 / 1000.0
 #: The functions :mod:`.compile` compiles for the kernels (see the module's docstring).
 STEP_FUNCTIONS = (
     "min_of", "max_of", "phi_series", "phi", "temperature_step", "segment_index", "interp_segment",
-    "interp_offset", "thermostat", "btms_terms", "traction_force", "traction_power",
+    "interp_offset", "table_position", "table_segment", "in_segment", "thermostat", "btms_terms",
+    "traction_force", "traction_power",
     "battery_demand", "solve_current", "cv_clip", "terminal_voltage", "heat_coefficients",
     "run_constants", "row", "row_at", "advance", "distance_step",
     # responses to temperature and load (issue 11)
@@ -369,12 +370,34 @@ def interp_offset(tables, offset: int, n: int, soc_pct: float) -> float:
     """Linear interpolation in the uniform SOC table ``tables[offset : offset + n]``."""
     if n == 1:
         return tables[offset]
-    pos = soc_pct / 100.0 * (n - 1)
-    k = segment_index(pos, n)
+    pos = table_position(soc_pct, n)
+    k, value_k, value_k1 = table_segment(tables, offset, n, pos)
     return interp_segment(
-        pos, n - 1, k, tables[offset], tables[offset + n - 1], tables[offset + k],
-        tables[offset + min(k + 1, n - 1)],
+        pos, n - 1, k, tables[offset], tables[offset + n - 1], value_k, value_k1
     )  # fmt: skip
+
+
+def table_position(soc_pct: float, n: int) -> float:
+    """The position of ``soc_pct`` in a uniform SOC table of ``n > 1`` points (0 to n - 1)."""
+    return soc_pct / 100.0 * (n - 1)
+
+
+def table_segment(tables, offset: int, n: int, pos: float):
+    """``(k, value_k, value_k1)``: the segment of :func:`segment_index` at ``pos`` (as a float)
+    and the table's values at its two ends, for :func:`interp_segment`.
+
+    A caller that walks the SOC (the one-run loop) keeps them while ``k <= pos < k + 1``
+    (:func:`in_segment`), over which :func:`interp_segment` gives :func:`interp_offset`'s bits
+    with them: inside the table ``segment_index`` is ``k`` there, at ``pos = 0`` the first
+    value is taken either way, and ``pos >= n - 1`` (the last value) and NaN are in no kept
+    segment and are looked up again."""
+    k = segment_index(pos, n)
+    return float(k), tables[offset + k], tables[offset + min(k + 1, n - 1)]
+
+
+def in_segment(pos: float, k: float) -> bool:
+    """True while ``pos`` stays in the kept segment ``k <= pos < k + 1`` (False for NaN)."""
+    return pos >= k and pos < k + 1.0
 
 
 # --------------------------------------------------------------------------------------------
