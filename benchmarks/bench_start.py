@@ -69,6 +69,10 @@ simulate_batch(["udds"], ["nissan-leaf-2013"] * 1024, jit=True).summary
 
 def _env(extra: dict | None = None) -> dict:
     env = dict(os.environ)
+    # bytecode as an installed package has it (pip compiles it on install): with
+    # PYTHONDONTWRITEBYTECODE set, a module edited since its last .pyc is compiled from source
+    # in every process (5-20 ms for the engine's step module)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     env["PYTHONPATH"] = SRC + os.pathsep + env.get("PYTHONPATH", "")
     env["EVTHERM_CYCLES_DIR"] = str(CYCLES_DIR)
     env.update(extra or {})
