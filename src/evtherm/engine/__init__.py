@@ -16,7 +16,19 @@ from __future__ import annotations
 
 from ..constants import PHI_SERIES_LIMIT
 from . import layout as _layout
-from .lanes import LANES
 from .layout import *  # noqa: F403
 
-__all__ = [n for n in vars(_layout) if n.isupper()] + ["LANES", "PHI_SERIES_LIMIT"]
+__all__ = [n for n in vars(_layout) if n.isupper() and not n.startswith("_")] + [
+    "LANES",  # noqa: F405 - module __getattr__ below
+    "PHI_SERIES_LIMIT",
+]
+
+
+def __getattr__(name: str):
+    """``LANES`` from :mod:`.lanes`, imported when first asked for: a single run (the command
+    line's ``simulate``) does not import the lock-step module."""
+    if name == "LANES":
+        from .lanes import LANES
+
+        return LANES
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
