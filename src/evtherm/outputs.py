@@ -128,10 +128,13 @@ def _holder(path: Path) -> str:
 
 def _hidden(parent: Path, key: str, tag: str) -> list[Path]:
     prefix = f".{key}{tag}"
+    # names first (os.listdir), paths only for the matches: a parent folder of thousands of
+    # entries (a shared /tmp) cost the command line tens of milliseconds through Path.iterdir
     try:
-        return sorted(p for p in parent.iterdir() if p.name.startswith(prefix))
+        names = os.listdir(parent)
     except OSError:
         return []
+    return sorted(parent / name for name in names if name.startswith(prefix))
 
 
 def _remove(path: Path) -> None:
@@ -171,14 +174,15 @@ def clean_stale(parent: Path) -> None:
     """Clean the leftovers of every dead run in ``parent`` (any target): each lock file that
     no live process holds, with its staging folders and half-done replacements."""
     try:
-        entries = list(parent.iterdir())
+        names = os.listdir(parent)
     except OSError:
         return
     keys = set()
-    for p in entries:
-        name = p.name
+    for name in names:
+        if not name.startswith("."):
+            continue
         for tag in (LOCK_TAG, STAGE_TAG, OLD_TAG, TRASH_TAG):
-            if name.startswith(".") and tag in name:
+            if tag in name:
                 keys.add(name[1 : name.index(tag)])
     for key in sorted(keys):
         lock_path = parent / f".{key}{LOCK_TAG}"
