@@ -25,6 +25,7 @@ from .layout import (
     K_INTERIOR,
     K_LOOP,
     K_LOOP_INITIAL,
+    K_R_BATT,
     K_RESPONSIVE,
     K_ROAD,
     K_SOC_FLOOR,
@@ -114,7 +115,8 @@ from .step import (
     cabin_step,
     cabin_terms,
     distance_step,
-    interp_offset,
+    in_segment,
+    interp_segment,
     loop_phi,
     loop_step,
     loop_terms,
@@ -127,6 +129,8 @@ from .step import (
     run_constants,
     soc_factor_segment,
     soc_segment,
+    table_position,
+    table_segment,
 )
 
 #: ``range`` in plain Python; :mod:`.compile` gives the compiled kernels ``numba.prange``.
@@ -219,6 +223,7 @@ def run(
     # step.row leaves out the thermostat and the road-load form (their results are known)
     general = not (c[K_HEAT_ON] == -math.inf and c[K_COOL_ON] == math.inf and c[K_ROAD] == 0.0)
     exact = integrator == INTEGRATOR_EXACT
+    resistive = c[K_R_BATT] != 0.0
     stop_infeasible = on_infeasible == ON_INFEASIBLE_STOP
     # the cabin (issue 12): its state, soaked at the first ambient unless set
     cabin = c[K_CABIN] != 0.0
@@ -310,10 +315,21 @@ def run(
     # the resistance-SOC table's point of the current SOC (step.soc_segment), looked up again
     # when the SOC leaves its interval: one point a step instead of the table's twelve
     soc_k, factor_k, slope_k, soc_low, soc_high = soc_segment(c, 1, 0, soc)
+    # the voltage table's segment of the current SOC (step.table_segment), kept while the SOC
+    # stays in it: the table look-up off the chain from one SOC to the next
+    ocv_first = ocv_table_V[0]
+    ocv_last = ocv_table_V[n_ocv - 1]
+    ocv_k, ocv_v0, ocv_v1 = math.nan, ocv_first, ocv_first
     for j in range(n):
         g = j * grade_stride
         speed = speed_mps[j]
-        u_curve = interp_offset(ocv_table_V, 0, n_ocv, soc)
+        if n_ocv == 1:
+            u_curve = ocv_first
+        else:
+            pos = table_position(soc, n_ocv)
+            if not in_segment(pos, ocv_k):
+                ocv_k, ocv_v0, ocv_v1 = table_segment(ocv_table_V, 0, n_ocv, pos)
+            u_curve = interp_segment(pos, n_ocv - 1, ocv_k, ocv_first, ocv_last, ocv_v0, ocv_v1)
         measured = measured_current_A[j] if use_measured else 0.0
         ambient = ambient_C[j * ambient_stride]
         pressure = pressure_Pa[j * pressure_stride]
@@ -348,7 +364,7 @@ def run(
          u_oc, r_factor, rho, limit) = row_at(
             c, 1, 0, mode, temperature, soc, u_curve, aux_current_A[j * aux_stride], speed,
             accel_mps2[j], sin_grade[g], cos_grade[g], wind_mps[g], extra, ambient, pressure,
-            btms_enable[j * btms_stride], measured, use_measured, general, True, responsive,
+            btms_enable[j * btms_stride], measured, use_measured, general, resistive, responsive,
             heat, soc_f, True,
         )  # fmt: skip
         if not feasible:
