@@ -437,3 +437,42 @@ def test_lanes_take_the_limits_for_a_block_when_one_lane_needs_them(jit):
                      "regen_limited_s", "current_min_A", "current_max_A"):  # fmt: skip
             got = summary[name].to_numpy()[which == k]
             np.testing.assert_allclose(got, expected[name], rtol=1e-12, atol=1e-12, err_msg=name)
+
+
+@pytest.mark.parametrize("jit", [False, True])
+def test_lanes_follow_a_changing_ambient_and_elevation(jit):
+    """The lanes compute the ambient's terms of the row (air density, drag, rolling in the
+    cold: ``step.ambient_terms``) when the drive's ambient or elevation changes, not every
+    step: a drive whose ambient steps and whose elevation climbs must give simulate()'s
+    summaries, for runs on the drive's ambient and runs with their own."""
+    leaf = base_params()
+    sets = [
+        leaf.replace(**{**RESPONSES, "vehicle.rolling_resistance_per_K": 0.01}),
+        leaf.replace(**{**RESPONSES, "vehicle.road_load_A_N": 130.0,
+                        "vehicle.road_load_B_N_per_mps": 1.5,
+                        "vehicle.road_load_C_N_per_mps2": 0.4}),
+    ]  # fmt: skip
+    base = segments([(0, 90, 20), (90, 90, 60), (90, 0, 10), (0, 0, 5)] * 2, name="steps")
+    n = len(base)
+    t = base.time_s
+    drive = Cycle(
+        t, base.speed_mps, name="steps", ambient_C=np.where(t < 80.0, -10.0, 25.0),
+        elevation_m=np.where(t < 120.0, 0.0, 1500.0) + 2.0 * t,
+    )  # fmt: skip
+    assert n > 100
+    runs = core.LANES + 3
+    which = np.arange(runs) % 2
+    packed = pack_params(sets).take(which)
+    for ambient in (None, 5.0):  # the drive's ambient, the runs' own
+        result = _run(
+            packed, pack_drives([drive]), layout="lanes", outputs="summary", ambient_C=ambient,
+            jit=jit,
+        )  # fmt: skip
+        summary = result.summary
+        for k, params in enumerate(sets):
+            expected = simulate(drive, params, ambient_C=ambient).summary
+            for name in ("soc_final_pct", "temperature_final_C", "energy_kWh", "current_max_A"):
+                got = summary[name].to_numpy()[which == k]
+                np.testing.assert_allclose(
+                    got, expected[name], rtol=1e-12, atol=1e-12, err_msg=f"{ambient} {name}"
+                )
