@@ -35,8 +35,8 @@ from .params import HVAC_COP_AMBIENT_RANGE_C, HvacParams
 from .thermal import exact_step
 
 __all__ = [
-    "ac_cop", "controller", "cop", "exact_step", "heater_cop", "loop_controller", "loop_matrix",
-    "loop_step", "nodes_controller", "nodes_matrix", "nodes_step",
+    "ac_cop", "controller", "cop", "core_conductance", "exact_step", "heater_cop",
+    "loop_controller", "loop_matrix", "loop_step", "nodes_controller", "nodes_matrix", "nodes_step",
 ]  # fmt: skip
 
 
@@ -82,11 +82,25 @@ def _direct_heater(hvac: HvacParams, want: np.ndarray) -> np.ndarray:
     return np.minimum(np.maximum(want, 0.0) * _per_heater_W(hvac), hvac.heater_max_W)
 
 
+def core_conductance(hvac: HvacParams, want: ArrayLike) -> np.ndarray:
+    """The heater core's conductance at the cabin's demand ``Q`` [W/K]: ``k + dk min(max(Q,
+    0)/Q_h,max, 1)`` (``hvac.blower_conductance_W_K`` ``dk``, an automatic blower moving more
+    air at a higher demand; ``k`` alone with ``dk = 0`` or no heater)."""
+    q = np.maximum(np.asarray(want, dtype=float), 0.0)
+    dk, q_max = hvac.blower_conductance_W_K, hvac.heater_max_W
+    if dk == 0.0 or q_max <= 0.0:
+        return np.full_like(q, hvac.heater_core_conductance_W_K)
+    return hvac.heater_core_conductance_W_K + dk * np.minimum(q / q_max, 1.0)
+
+
 def _loop_heater(hvac: HvacParams, want, cabin, loop):
     """``(supply_C, core_W, heater_W)`` with the loop: the supply temperature of the demand
     ``min(T_cab + max(Q, 0)/k, T_sup,max)``, the core's heat into the cabin ``k (T_loop -
-    T_cab)`` and the heater tracking the supply while ``Q > 0``."""
-    k, c_loop = hvac.heater_core_conductance_W_K, hvac.loop_heat_capacity_J_K
+    T_cab)`` and the heater tracking the supply while ``Q > 0``. The automatic blower raises the
+    core's conductance with the demand, ``k = k_core + dk min(max(Q, 0)/Q_h,max, 1)``
+    (:func:`core_conductance`)."""
+    c_loop = hvac.loop_heat_capacity_J_K
+    k = core_conductance(hvac, want)
     supply = np.minimum(cabin + np.maximum(want, 0.0) / k, hvac.loop_supply_max_C)
     core = k * (loop - cabin)
     ask = core + c_loop / hvac.loop_time_constant_s * (supply - loop)
@@ -275,12 +289,13 @@ def nodes_step(
 def preconditioned_loop_C(hvac: HvacParams, ambient_C: float) -> float:
     """The heater loop's temperature [C] of a car held at its set point (pre-conditioned): the
     supply that carries the cabin's losses at ``T_set``,
-    ``min(T_set + max(UA (T_set - T_amb) - gains, 0)/k, T_sup,max)`` (the cabin and the loop
+    ``min(T_set + max(UA (T_set - T_amb) - gains, 0)/k, T_sup,max)`` (``k`` of
+    :func:`core_conductance` at that demand; the cabin and the loop
     at rest there when the supply is below its maximum)."""
     losses = (
         hvac.cabin_conductance_W_K * (hvac.setpoint_C - ambient_C)
         - hvac.solar_gain_W
         - hvac.internal_gain_W
     )
-    supply = hvac.setpoint_C + max(losses, 0.0) / hvac.heater_core_conductance_W_K
+    supply = hvac.setpoint_C + max(losses, 0.0) / float(core_conductance(hvac, losses))
     return float(min(supply, hvac.loop_supply_max_C))

@@ -400,6 +400,12 @@ class HvacParams:
     T_loop), 0)/(1 - f), heater_max_W)`` while ``Q > 0``, 0 otherwise. ``loop_initial_C``
     (None: the ambient of the first row, a soaked car) is the loop's start.
 
+    ``blower_conductance_W_K`` ``dk`` (0, the default, is off; the loop only) is the heater
+    core's extra conductance of an automatic blower that moves more air at a higher demand:
+    ``k_eff = k + dk min(max(Q, 0)/heater_max_W, 1)`` in the core's heat ``k_eff (T_loop -
+    T_cab)`` and in the supply ``T_cab + Q/k_eff``; the exact step of the two nodes keeps the
+    constant ``k`` in its matrix and holds the blower's extra heat over the step with the heater.
+
     ``interior_heat_capacity_J_K`` and ``interior_conductance_W_K`` (both > 0 to switch it on;
     0, the default, is off) split the cabin into its air and its interior mass (seats, trim,
     glass): the cabin node above becomes the air the sensor reads, of capacity
@@ -439,6 +445,7 @@ class HvacParams:
     loop_supply_max_C: float = 70.0
     loop_time_constant_s: float = 60.0
     loop_initial_C: float | None = None
+    blower_conductance_W_K: float = 0.0
     interior_heat_capacity_J_K: float = 0.0
     interior_conductance_W_K: float = 0.0
     interior_initial_C: float | None = None
@@ -456,6 +463,7 @@ class HvacParams:
         _positive("hvac.loop_time_constant_s", self.loop_time_constant_s)
         if self.loop_initial_C is not None:
             _within("hvac.loop_initial_C", self.loop_initial_C, -80.0, 120.0)
+        _non_negative("hvac.blower_conductance_W_K", self.blower_conductance_W_K)
         _non_negative("hvac.interior_heat_capacity_J_K", self.interior_heat_capacity_J_K)
         _non_negative("hvac.interior_conductance_W_K", self.interior_conductance_W_K)
         if self.interior_initial_C is not None:
@@ -496,7 +504,7 @@ class HvacParams:
 #: The heater loop's own keys (inert with ``hvac.heater_loop = 0``).
 HVAC_LOOP_KEYS = (
     "loop_heat_capacity_J_K", "heater_core_conductance_W_K", "loop_supply_max_C",
-    "loop_time_constant_s", "loop_initial_C",
+    "loop_time_constant_s", "loop_initial_C", "blower_conductance_W_K",
 )  # fmt: skip
 #: The interior-mass node's own keys (inert unless its capacity and conductance are > 0).
 HVAC_INTERIOR_KEYS = (

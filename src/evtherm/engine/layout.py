@@ -280,6 +280,8 @@ P_INT_INITIAL = _S.slot(
     "P_INT_INITIAL", "hvac.interior_initial_C",
     derive=lambda p: math.nan if p.hvac.interior_initial_C is None else p.hvac.interior_initial_C,
 )  # fmt: skip
+#: the heater core's extra conductance of the automatic blower at full demand (0: off)
+P_BLOWER_UA = _S.slot("P_BLOWER_UA", "hvac.blower_conductance_W_K", fast=False)
 N_SCALARS = _S.size
 
 #: The vehicle and powertrain vector (the force is computed inside the loop).
@@ -380,7 +382,12 @@ K_RSOC_S0 = K_RSOC_F0 + RSOC_POINTS
     K_INTERIOR, K_INT_UA, K_INV_C_INT, K_INT_INITIAL, K_N_AA, K_N_AI, K_N_AL, K_N_IA,
     K_N_LA, K_N_LL,
 ) = range(K_RSOC_S0 + RSOC_POINTS, K_RSOC_S0 + RSOC_POINTS + 10)  # fmt: skip
-N_CONSTANTS = K_N_LL + 1
+#: the automatic blower of the heater loop (:func:`evtherm.engine.step.loop_heater`): the
+#: core's extra conductance at full demand ``dk`` [W/K] and ``dk/Q_h,max`` [1/K] (0 without
+#: a heater)
+K_BLOWER_UA = K_N_LL + 1
+K_BLOWER_PER_W = K_N_LL + 2
+N_CONSTANTS = K_BLOWER_PER_W + 1
 
 
 # --------------------------------------------------------------------------------------------

@@ -63,6 +63,8 @@ from .layout import (
     K_ACCESSORY_W,
     K_AIR_DENSITY,
     K_AIR_FROM_AMBIENT,
+    K_BLOWER_PER_W,
+    K_BLOWER_UA,
     K_CAB_C_OVER_TAU,
     K_CAB_GAINS,
     K_CAB_INITIAL,
@@ -164,6 +166,7 @@ from .layout import (
     P_AC_COP_SLOPE,
     P_AC_MAX,
     P_ACTIVATION_ENERGY,
+    P_BLOWER_UA,
     P_C_THERM,
     P_CAB_C,
     P_CAB_INITIAL,
@@ -800,10 +803,19 @@ def loop_heater(c, stride, lane, want, cabin_C, loop_C):
     the cabin ``k (T_loop - T_cab)``, and the heater tracking the supply temperature of the
     demand, ``T_sup = min(T_cab + max(Q, 0)/k, T_sup,max)``, ``Q_h = min(max(k (T_loop -
     T_cab) + C_loop/tau_loop (T_sup - T_loop), 0)/(1 - f), Q_h,max)`` while ``Q > 0``, else 0.
-    Used by :func:`loop_terms` and :func:`nodes_terms`."""
-    supply = min_of(cabin_C + max_of(want, 0.0) * c[K_INV_CORE_UA * stride + lane],
-                    c[K_SUPPLY_MAX * stride + lane])  # fmt: skip
-    core = c[K_CORE_UA * stride + lane] * (loop_C - cabin_C)
+    Used by :func:`loop_terms` and :func:`nodes_terms`.
+
+    The automatic blower (``hvac.blower_conductance_W_K`` ``dk``, 0: off) raises the core's
+    conductance with the demand, ``k_eff = k + dk min(max(Q, 0)/Q_h,max, 1)``, in the core's
+    heat and in the supply (``T_cab + Q/k_eff``); the step's matrix keeps ``k``, the blower's
+    extra ``(k_eff - k)(T_loop - T_cab)`` is held over the step in the rates (with ``dk = 0``:
+    ``k_eff`` is ``k`` and ``1/k`` the run's own, today's bits)."""
+    demand = max_of(want, 0.0)
+    extra = min_of(demand * c[K_BLOWER_PER_W * stride + lane], c[K_BLOWER_UA * stride + lane])
+    k_eff = c[K_CORE_UA * stride + lane] + extra
+    inv_k = c[K_INV_CORE_UA * stride + lane] if extra == 0.0 else 1.0 / k_eff
+    supply = min_of(cabin_C + demand * inv_k, c[K_SUPPLY_MAX * stride + lane])
+    core = k_eff * (loop_C - cabin_C)
     ask = core + c[K_LOOP_C_OVER_TAU * stride + lane] * (supply - loop_C)
     tracking = min_of(
         max_of(ask, 0.0) * c[K_INV_CAB_SHARE * stride + lane], c[K_HEATER_MAX * stride + lane]
@@ -1204,6 +1216,11 @@ def run_constants(scalars, vehicle, c, stride, lane):
     c[K_N_IA * stride + lane] = g_int / c_int if interior else 0.0
     c[K_N_LA * stride + lane] = k_nodes / c_loop
     c[K_N_LL * stride + lane] = -k_nodes / c_loop
+    # the heater loop's automatic blower: extra core conductance up to dk at full demand
+    blower = scalars[P_BLOWER_UA]
+    heater_max = scalars[P_HEATER_MAX]
+    c[K_BLOWER_UA * stride + lane] = blower
+    c[K_BLOWER_PER_W * stride + lane] = blower / heater_max if heater_max > 0.0 else 0.0
 
 
 def responsive_terms(scalars, vehicle):
