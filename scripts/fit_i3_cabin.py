@@ -36,7 +36,14 @@ others:
    third node (seats, trim, glass) exchanging ``g (T - T_i)`` with it; every cabin and loop
    constant refitted with it on the winter fit trips (logged heater power driving the three
    nodes; cabin sensor and heater-core temperature), then the controller whose demand holds
-   the air against both losses (``--nodes-boot`` replicates).
+   the air against both losses (``--nodes-boot`` replicates);
+8. **automatic blower** (``hvac.blower_conductance_W_K``): the heater core's conductance
+   rising with the cabin's demand, ``k + dk min(Q/Q_h,max, 1)`` (more air at a high demand);
+   the model mode as the package runs it (controller, loop and cabin; the blower's extra heat
+   held over each step) fitted at once on the winter fit trips' cabin sensor, heater-core
+   temperature and heater power (kW, weight 2), ``UA_cab`` and ``Q_int`` kept from step 7
+   (they carry the steady heater energy), the same fit without the blower beside it
+   (``--blower-boot`` replicates).
 
 Intervals: 95 % percentile intervals of a bootstrap over trips (each replicate refits on fit
 trips drawn with replacement; ``--boot`` replicates). The model is written out here with
@@ -617,6 +624,110 @@ def evaluate_nodes(fit, nodes_fit, trips):
 
 
 # ------------------------------------------------------------------------------------------
+# 8. the automatic blower: the heater core's conductance rises with the cabin's demand
+#    k_eff = k + dk min(max(Q, 0)/Q_h,max, 1), Q = UA (T - T_amb) - Q_int + C/tau (T_set - T)
+#    in the core's heat k_eff (T_L - T) and the supply min(T + Q/k_eff, T_sup,max); the exact
+#    step keeps k in its matrix and holds the extra (k_eff - k)(T_L - T) over the step (as the
+#    package does); every transient constant fitted at once in the model mode on the cabin
+#    sensor, the heater-core temperature and the heater power (kW, x2) of the winter fit trips
+# ------------------------------------------------------------------------------------------
+BLOWER_KEYS = ("cabin_heat_capacity_J_K", "loop_heat_capacity_J_K",
+               "heater_core_conductance_W_K", "blower_conductance_W_K",
+               "control_time_constant_s", "loop_time_constant_s", "loop_supply_max_C")  # fmt: skip
+BLOWER_SCALE = (1e4, 1e3, 10.0, 10.0, 100.0, 10.0, 10.0)
+BLOWER_LOW = (1.0, 2.0, 1.0, 0.0, 0.2, 0.5, 4.0)
+BLOWER_HIGH = (30.0, 50.0, 30.0, 100.0, 30.0, 50.0, 9.5)
+#: weight of the heater power's residual per kW against 1 K of the cabin's and the core's: a
+#: heater error of 25 % of its mean (about 0.45 kW on these trips) then counts as about 1 K,
+#: half the cabin's 2 K target (the two targets' scales); with 1 the fit trips' heater RMSE
+#: median is 33 % (cabin worst 1.89 C), with 2 it is 23.5 % (cabin worst 2.22 C), 3 as 2
+BLOWER_HEATER_WEIGHT = 2.0
+
+
+def blower_path(d, v, share, setpoint, q_max):
+    """Cabin, loop and heater power of the model mode with the blower (``v``: the keys of
+    :data:`BLOWER_KEYS` and ``cabin_conductance_W_K``, ``cabin_internal_gain_W``), from the
+    cabin's start as ``validate`` takes it and the logged heater core; 5 s steps, written out
+    here (no package code). Returns ``(cabin, loop, heater)``."""
+    ca, ua, q_int = v["cabin_heat_capacity_J_K"], v["cabin_conductance_W_K"], \
+        v["cabin_internal_gain_W"]
+    cl, k, dk = v["loop_heat_capacity_J_K"], v["heater_core_conductance_W_K"], \
+        v["blower_conductance_W_K"]
+    tau_c, tau_l, supply_max = (v[key] for key in BLOWER_KEYS[4:])
+    e, g = two_node_maps(ca, ua, q_int, cl, k)
+    amb = d["ambient"]
+    n = len(amb)
+    out = np.empty((3, n))
+    x = np.array([cabin_start(d), float(d["core"][0])])
+    for j in range(n):
+        a = float(amb[j])
+        want = ua * (x[0] - a) - q_int + ca / tau_c * (setpoint - x[0])
+        k_eff = k + dk * min(max(want, 0.0) / q_max, 1.0)
+        supply = min(x[0] + max(want, 0.0) / k_eff, supply_max)
+        ask = k_eff * (x[1] - x[0]) + cl / tau_l * (supply - x[1])
+        q_h = min(max(ask, 0.0) / share, q_max) if want > 0.0 else 0.0
+        extra = (k_eff - k) * (x[1] - x[0])
+        out[:, j] = x[0], x[1], q_h
+        u = np.array([(ua * a + q_int + extra) / ca, (share * q_h - extra) / cl])
+        x = e @ x + g @ u
+    return out
+
+
+def fit_blower(trips, fit, nodes_off, blower=True, heater_weight=BLOWER_HEATER_WEIGHT):
+    """The constants of :data:`BLOWER_KEYS` (without ``blower``: ``dk = 0``, the rest free) on
+    the cabin sensor (inside its range), the heater core and the heater power (kW) of the
+    winter fit trips; ``UA_cab`` and ``Q_int`` from step 7 with the interior off."""
+    share = 1.0 - fit["heater_to_pack_fraction"]
+    setpoint, q_max = fit["setpoint_tracked_C"], fit["heater_max_W"]
+    fixed = {"cabin_conductance_W_K": nodes_off["cabin_conductance_W_K"],
+             "cabin_internal_gain_W": nodes_off["cabin_internal_gain_W"],
+             "blower_conductance_W_K": 0.0}  # fmt: skip
+    free = [i for i, key in enumerate(BLOWER_KEYS) if blower or key != "blower_conductance_W_K"]
+
+    def unpack(x):
+        v = dict(fixed)
+        for i, xi in zip(free, x, strict=True):
+            v[BLOWER_KEYS[i]] = float(xi * BLOWER_SCALE[i])
+        return v
+
+    def res(x):
+        v = unpack(x)
+        parts = []
+        for d in trips:
+            cab, loop, heater = blower_path(d, v, share, setpoint, q_max)
+            ok = inside_sensor(d["cabin"])
+            parts += [(cab - d["cabin"])[ok], loop - d["core"],
+                      heater_weight * (heater - d["heater_W"]) / 1000.0]
+        return np.concatenate(parts)
+
+    start = {**nodes_off, "blower_conductance_W_K": 30.0}
+    low = [BLOWER_LOW[i] for i in free]
+    high = [BLOWER_HIGH[i] for i in free]
+    x0 = [min(max(start[BLOWER_KEYS[i]] / BLOWER_SCALE[i], lo * 1.01 + 1e-3), hi * 0.99)
+          for i, lo, hi in zip(free, low, high, strict=True)]  # fmt: skip
+    sol = least_squares(res, x0, bounds=(low, high), x_scale="jac")
+    return {**unpack(sol.x), "cost": float(np.sum(sol.fun**2))}
+
+
+def evaluate_blower(fit, v, trips):
+    share = 1.0 - fit["heater_to_pack_fraction"]
+    rows = []
+    for d in trips:
+        ok = inside_sensor(d["cabin"])
+        cab, loop, heater = blower_path(d, v, share, fit["setpoint_tracked_C"],
+                                        fit["heater_max_W"])  # fmt: skip
+        rows.append({
+            "trip": d["name"],
+            "cabin_rmse_model_C": rmse(cab[ok], d["cabin"][ok]),
+            "core_rmse_model_C": rmse(loop, d["core"]),
+            "heater_rmse_pct_of_mean": 100 * rmse(heater, d["heater_W"]) / np.mean(d["heater_W"]),
+            "heater_energy_error_pct": 100 * (np.sum(heater) - np.sum(d["heater_W"]))
+            / np.sum(d["heater_W"]),
+        })  # fmt: skip
+    return rows
+
+
+# ------------------------------------------------------------------------------------------
 # 1, 4 through the package (the pack model with R(T) is the package's)
 # ------------------------------------------------------------------------------------------
 FRACTION_GRID = np.round(np.arange(0.0, 0.2001, 0.01), 3)
@@ -767,6 +878,10 @@ def main(argv=None) -> None:
         help="bootstrap replicates of the interior mass's fit (step 7, about 20 s each)",
     )  # fmt: skip
     ap.add_argument(
+        "--blower-boot", type=int, default=20,
+        help="bootstrap replicates of the blower's fit (step 8, about 10 s each)",
+    )  # fmt: skip
+    ap.add_argument(
         "--loop-cabin-free", action="store_true",
         help="refit the cabin's capacity, conductance and gain with the heater loop too",
     )  # fmt: skip
@@ -869,6 +984,47 @@ def main(argv=None) -> None:
                 fit, nodes_fit, [trips[t] for t in WINTER_VAL]
             ),
         }
+    # 8. the automatic blower: the model mode fitted at once (UA and Q_int of step 7 with the
+    # interior off), and the same fit without the blower
+    nodes_off = report["interior_off"]
+    for tag, on in (("blower", True), ("blower_off", False)):
+        b_fit = fit_blower(winter, fit, nodes_off, on)
+        rng = np.random.default_rng(args.seed + 4)
+        b_boots = []
+        for _ in range(args.blower_boot if on else 0):
+            w = [winter[i] for i in rng.integers(0, len(winter), len(winter))]
+            b_boots.append(fit_blower(w, fit, nodes_off, on))
+        b_intervals = bootstrap_intervals(b_fit, b_boots)
+        print(f"\n{tag} (step 8, model mode fitted at once; cost {b_fit['cost']:.0f}):")
+        for k, v in b_fit.items():
+            if k == "cost" or (not on and k == "blower_conductance_W_K"):
+                continue
+            lo, hi = b_intervals[k]
+            at_bound = ""
+            if k in BLOWER_KEYS:
+                i = BLOWER_KEYS.index(k)
+                low, high = BLOWER_LOW[i] * BLOWER_SCALE[i], BLOWER_HIGH[i] * BLOWER_SCALE[i]
+                if v <= low * 1.001 or v >= high * 0.999:
+                    at_bound = "  (at its bound)"
+            print(f"{k:30s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]{at_bound}")
+        report |= {
+            tag: b_fit,
+            f"{tag}_interval_95": b_intervals,
+            f"{tag}_winter_fit": evaluate_blower(fit, b_fit, winter),
+            f"{tag}_winter_validation": evaluate_blower(
+                fit, b_fit, [trips[t] for t in WINTER_VAL]
+            ),
+        }
+        if on:
+            summer_fit, summer_intervals = summer_refit(
+                summer, {**nodes_off, "cabin_heat_capacity_J_K": b_fit["cabin_heat_capacity_J_K"]},
+                args.boot, args.seed + 3,
+            )  # fmt: skip
+            print("  with this cabin, step 3 again on the summer fit trips:")
+            for k, v in summer_fit.items():
+                lo, hi = summer_intervals[k]
+                print(f"  {k:28s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]")
+            report |= {"blower_summer": summer_fit, "blower_summer_interval_95": summer_intervals}
     report |= {
         "heater_loop": loop_fit,
         "heater_loop_interval_95": loop_intervals,
@@ -888,7 +1044,9 @@ def main(argv=None) -> None:
     for part in ("winter_fit", "winter_validation", "summer_fit", "summer_validation",
                  "heater_loop_winter_fit", "heater_loop_winter_validation",
                  "interior_winter_fit", "interior_winter_validation",
-                 "interior_off_winter_fit", "interior_off_winter_validation"):  # fmt: skip
+                 "interior_off_winter_fit", "interior_off_winter_validation",
+                 "blower_winter_fit", "blower_winter_validation",
+                 "blower_off_winter_fit", "blower_off_winter_validation"):  # fmt: skip
         print(f"\n{part}:")
         for r in report[part]:
             cells = (f"{k}={v:.3f}" if isinstance(v, float) else v for k, v in r.items())

@@ -309,6 +309,29 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"   {title}: {summary(sub)}; " + ", ".join(f"{n[4:]} {v:+.1f}" for n, v in sub.items())
         )
+
+    print("== 6. TripB13 against the other winter trips: is its log at fault? (session 6)")
+    # every channel the energy rests on, per winter trip: the same fit as 5 on the trip alone
+    # (the regen branch c: battery power back per W of motor power in regen), the share of the
+    # motor energy that comes back in regen, the elevation's largest departure from one
+    # straight line (a channel interpolated between two fixes), repeated samples and the start
+    # (battery and ambient temperature: a car warm from a charge or a garage)
+    print("   trip: a [W], b, c; regen share; elevation off a line [m]; repeated rows; "
+          "start battery / ambient [C]")
+    for n in sorted(t for t in trips if t.startswith("TripB")):
+        one, raw = trips[n]["one"], trips[n]["raw"]
+        own = np.linalg.lstsq(design(one), one["P"] - one["hvac"], rcond=None)[0]
+        pm = one["Pm"]
+        regen = -float(np.sum(np.clip(pm, None, 0))) / float(np.sum(np.clip(pm, 0, None)))
+        t10 = trips[n]["t10"]
+        z = raw["elev"]
+        line = np.polyval(np.polyfit(t10, z, 1), t10)
+        frame = np.column_stack([x for x in raw.values() if x is not None])
+        repeated = int(np.sum(np.all(np.diff(frame, axis=0) == 0, axis=1)))
+        pack0 = float(_col(pd.read_csv(args.data / f"{n}.csv.gz", sep=";", encoding="latin-1",
+                                       nrows=1), "Battery Temperature")[0])  # fmt: skip
+        print(f"   {n[4:]}: {own[0]:4.0f}, {own[1]:.3f}, {own[2]:.3f}; {regen:.2f}; "
+              f"{np.max(np.abs(z - line)):5.1f}; {repeated}; {pack0:.0f} / {raw['amb'][0]:.1f}")
     return 0
 
 
