@@ -129,6 +129,12 @@ MUTANTS = [
       "return first if pos <= 0.0 else (last if pos >= pos_max else inside)",
       "return first if pos <= 0.0 else (first if pos >= pos_max else inside)",
       "OCV at or above 100 % SOC clamped to the 0 % voltage"),
+    m("E40", "engine", STEP, "    return pos >= k and pos < k + 1.0\n",
+      "    return pos >= k - 1.0 and pos < k + 1.0\n",
+      "the one-run loop keeps the voltage table's segment after the SOC has left it downwards"),
+    m("E41", "engine", LOOP, "            if not in_segment(pos, ocv_k):\n",
+      "            if ocv_k != ocv_k:\n",
+      "the one-run loop never looks the voltage table's segment up again"),
     m("E06", "engine", STEP, "    inside = value_k + (value_k1 - value_k) * (pos - pos_k)\n",
       "    inside = value_k + 0.0 * (value_k1 - value_k) * (pos - pos_k)\n",
       "OCV table not interpolated (step function)"),
@@ -741,6 +747,10 @@ MUTANTS = [
       "            if every or responsive:\n",
       "            if every:\n",
       "the per-run kernel leaves the responses' rows unwritten in a run that has them"),
+    m("K06", "versions", LOOP,
+      "    resistive = c[K_R_BATT] != 0.0\n",
+      "    resistive = c[K_R_BATT] == 0.0\n",
+      "the one-run loop skips the current's root for a pack with a resistance"),
 ]  # fmt: skip
 
 

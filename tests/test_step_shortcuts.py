@@ -131,3 +131,71 @@ def test_within_limits_only_where_limit_current_returns_the_current(term):
     assert not within(-150.0, 360.0, 0.1, 150.0 * 370.0, math.inf)
     assert not within(1900.0, 360.0, 0.1, math.inf, math.inf)
     assert not within(math.nan, 360.0, 0.1, math.inf, math.inf)
+
+
+def test_row_without_a_resistance_skips_the_root_to_the_same_bits(term):
+    """The one-run loop passes ``resistive = (battery.resistance_ohm != 0)``: at R = 0 the row
+    takes Eq. 11 (``i = i_0 + P/U_oc``) without the quadratic's root and the constant-voltage
+    clip. Every one of the row's results must be the resistive row's, to the bit, with and
+    without the responses to temperature and load (R(T, SOC) scales R = 0 to 0), for drive,
+    regen and charge demands; and with R > 0 the two rows differ (the flag is not idle)."""
+    row = term("row")
+
+    def constants(values):
+        p = load_params("nissan-leaf-2013").with_values(values)
+        c = np.empty(N_CONSTANTS)
+        step.run_constants(pack_scalars(p), pack_vehicle(p), c, 1, 0)
+        return c
+
+    off = {"battery.resistance_ohm": 0.0}
+    lean = {**off, "battery.activation_energy_J_mol": 0.0, "battery.charge_power_limit_W": 0.0,
+            "battery.discharge_power_limit_W": 0.0, "battery.cutoff_voltage_V": 0.0}  # fmt: skip
+    compared = 0
+    for values, responsive in ((off, True), (lean, False)):
+        c = constants(values)
+        for _ in range(400):
+            args = (
+                c, 1, 0, 0, RNG.uniform(-20.0, 45.0), RNG.uniform(0.0, 100.0),
+                RNG.uniform(330.0, 400.0), RNG.uniform(0.0, 10.0), RNG.uniform(0.0, 35.0),
+                RNG.uniform(-3.0, 3.0), 0.0, 1.0, 0.0, RNG.choice([0.0, -30e3, 2e3]),
+                RNG.uniform(-20.0, 35.0), math.nan, 1.0, 0.0, False, True,
+            )  # fmt: skip
+            with_root = row(*args, True, responsive, 0.0)
+            without = row(*args, False, responsive, 0.0)
+            assert [bits(float(x)) for x in with_root] == [bits(float(x)) for x in without], args
+            compared += 1
+    assert compared == 800
+    c = constants({})  # the preset's R > 0: the root matters
+    args = (c, 1, 0, 0, 25.0, 80.0, 380.0, 1.0, 20.0, 1.0, 0.0, 1.0, 0.0, 0.0, 20.0, math.nan,
+            1.0, 0.0, False, True)  # fmt: skip
+    assert row(*args, True, True, 0.0)[4] != row(*args, False, True, 0.0)[4]
+
+
+def test_kept_voltage_segment_gives_interp_offset_bits(term):
+    """The one-run loop keeps the voltage table's segment while ``k <= pos < k + 1``
+    (``in_segment``) and interpolates in it (``interp_segment``): at every SOC of a walk that
+    crosses segments both ways, reaches both ends, goes beyond them and through NaN, the value
+    must be ``interp_offset``'s to the bit. A uniform table's interpolation is also checked
+    against NumPy's ``interp`` (an independent implementation) where the position is exact."""
+    interp, position = term("interp_offset"), term("table_position")
+    segment, inside, at = term("table_segment"), term("in_segment"), term("interp_segment")
+    for n in (2, 3, 21, 101):
+        table = np.sort(RNG.uniform(300.0, 420.0, n))
+        walk = np.concatenate([
+            np.linspace(100.0, 0.0, 997), np.linspace(0.0, 100.0, 1013),
+            RNG.uniform(-10.0, 110.0, 500), [100.0, 100.0 + 1e-13, -0.0, 0.0, 5e-324, math.nan,
+                                              50.0, math.inf, -math.inf, 100.0 / (n - 1)],
+        ])  # fmt: skip
+        k, v0, v1 = math.nan, table[0], table[0]
+        reloads = 0
+        for soc in walk:
+            pos = position(soc, n)
+            if not inside(pos, k):
+                k, v0, v1 = segment(table, 0, n, pos)
+                reloads += 1
+            got = at(pos, n - 1, k, table[0], table[-1], v0, v1)
+            assert bits(got) == bits(interp(table, 0, n, soc)), (n, soc)
+        assert reloads < len(walk) // 2  # the segment is kept most of the walk
+        grid = np.linspace(0.0, 100.0, n)
+        for soc in (0.0, 100.0, *RNG.uniform(-5.0, 105.0, 50)):
+            assert interp(table, 0, n, soc) == pytest.approx(np.interp(soc, grid, table), rel=1e-14)
