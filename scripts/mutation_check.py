@@ -101,6 +101,9 @@ GROUP_TESTS = {
     # the cabin's interior mass (hvac.interior_*): closed forms, the reference, the twin, every
     # path
     "interior": ["tests/test_cabin_interior.py"],
+    # the heater loop's automatic blower (hvac.blower_conductance_W_K): the controller written
+    # out, the closed-form rest, solve_ivp, the twins, every path
+    "blower": ["tests/test_cabin_blower.py"],
     # the loop's compiled versions and the batch histories' constant rows
     "versions": ["tests/test_run_versions.py", "tests/test_batch.py"],
     # the interval rows (vehicle.step_motion, the online stepper's own interval row)
@@ -598,8 +601,10 @@ MUTANTS = [
       "    electrical = heater / heater_cop(hvac, ambient) + cooler\n",
       "twin: the A/C at COP 1"),
     # --- the heater's coolant loop (issue 12, hvac.heater_loop) -----------------------------
-    m("L01", "loop", STEP, "                    c[K_SUPPLY_MAX * stride + lane])  # fmt: skip\n",
-      "                    1.0e9)  # fmt: skip\n", "loop: supply temperature not capped"),
+    m("L01", "loop", STEP,
+      "    supply = min_of(cabin_C + demand * inv_k, c[K_SUPPLY_MAX * stride + lane])\n",
+      "    supply = min_of(cabin_C + demand * inv_k, 1.0e9)\n",
+      "loop: supply temperature not capped"),
     m("L02", "loop", STEP, "    return core, (tracking if want > 0.0 else 0.0)\n",
       "    return core, tracking\n", "loop: the heater tracks the supply with no heating demand"),
     m("L03", "loop", STEP,
@@ -616,6 +621,24 @@ MUTANTS = [
       "validate: the loop soaked, not at the logged heater core"),
     m("L08", "loop", LOOP, "        loop_C = ambient_C[0]\n", "        loop_C = cabin_C\n",
       "the loop starts at the cabin, not soaked at the first ambient"),
+    # --- the heater loop's automatic blower (issue 12, hvac.blower_conductance_W_K) ---------
+    m("B01", "blower", STEP, "    core = k_eff * (loop_C - cabin_C)\n",
+      "    core = c[K_CORE_UA * stride + lane] * (loop_C - cabin_C)\n",
+      "blower: the core's heat at k alone (the supply still at k_eff)"),
+    m("B02", "blower", STEP,
+      "    inv_k = c[K_INV_CORE_UA * stride + lane] if extra == 0.0 else 1.0 / k_eff\n",
+      "    inv_k = c[K_INV_CORE_UA * stride + lane]\n",
+      "blower: the supply at k alone (the core's heat at k_eff)"),
+    m("B03", "blower", STEP,
+      "    c[K_BLOWER_PER_W * stride + lane] = blower / heater_max if heater_max > 0.0 else 0.0\n",
+      "    c[K_BLOWER_PER_W * stride + lane] = blower / 1000.0 if heater_max > 0.0 else 0.0\n",
+      "blower: full at a fixed 1 kW demand, not the heater's maximum"),
+    m("B04", "blower", STEP, "    demand = max_of(want, 0.0)\n", "    demand = abs(want)\n",
+      "blower: a cooling demand runs the heater core's blower too"),
+    m("B05", "blower", CABIN,
+      "    return hvac.heater_core_conductance_W_K + dk * np.minimum(q / q_max, 1.0)\n",
+      "    return hvac.heater_core_conductance_W_K + dk * q / q_max\n",
+      "twin: the blower not capped at full demand"),
     # --- the cabin's interior mass (issue 12, hvac.interior_*) -----------------------------
     m("T01", "interior", STEP,
       "        + to_interior\n    )\n    cooler = min_of(max_of(-want, 0.0), c[K_AC_MAX",
