@@ -649,10 +649,16 @@ def blower_path(d, v, share, setpoint, q_max):
     :data:`BLOWER_KEYS` and ``cabin_conductance_W_K``, ``cabin_internal_gain_W``), from the
     cabin's start as ``validate`` takes it and the logged heater core; 5 s steps, written out
     here (no package code). Returns ``(cabin, loop, heater)``."""
-    ca, ua, q_int = v["cabin_heat_capacity_J_K"], v["cabin_conductance_W_K"], \
-        v["cabin_internal_gain_W"]
-    cl, k, dk = v["loop_heat_capacity_J_K"], v["heater_core_conductance_W_K"], \
-        v["blower_conductance_W_K"]
+    ca, ua, q_int = (
+        v["cabin_heat_capacity_J_K"],
+        v["cabin_conductance_W_K"],
+        v["cabin_internal_gain_W"],
+    )
+    cl, k, dk = (
+        v["loop_heat_capacity_J_K"],
+        v["heater_core_conductance_W_K"],
+        v["blower_conductance_W_K"],
+    )
     tau_c, tau_l, supply_max = (v[key] for key in BLOWER_KEYS[4:])
     e, g = two_node_maps(ca, ua, q_int, cl, k)
     amb = d["ambient"]
@@ -696,8 +702,11 @@ def fit_blower(trips, fit, nodes_off, blower=True, heater_weight=BLOWER_HEATER_W
         for d in trips:
             cab, loop, heater = blower_path(d, v, share, setpoint, q_max)
             ok = inside_sensor(d["cabin"])
-            parts += [(cab - d["cabin"])[ok], loop - d["core"],
-                      heater_weight * (heater - d["heater_W"]) / 1000.0]
+            parts += [
+                (cab - d["cabin"])[ok],
+                loop - d["core"],
+                heater_weight * (heater - d["heater_W"]) / 1000.0,
+            ]
         return np.concatenate(parts)
 
     start = {**nodes_off, "blower_conductance_W_K": 30.0}
@@ -1011,9 +1020,7 @@ def main(argv=None) -> None:
             tag: b_fit,
             f"{tag}_interval_95": b_intervals,
             f"{tag}_winter_fit": evaluate_blower(fit, b_fit, winter),
-            f"{tag}_winter_validation": evaluate_blower(
-                fit, b_fit, [trips[t] for t in WINTER_VAL]
-            ),
+            f"{tag}_winter_validation": evaluate_blower(fit, b_fit, [trips[t] for t in WINTER_VAL]),
         }
         if on:
             summer_fit, summer_intervals = summer_refit(

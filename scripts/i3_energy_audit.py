@@ -316,8 +316,10 @@ def main(argv: list[str] | None = None) -> int:
     # motor energy that comes back in regen, the elevation's largest departure from one
     # straight line (a channel interpolated between two fixes), repeated samples and the start
     # (battery and ambient temperature: a car warm from a charge or a garage)
-    print("   trip: a [W], b, c; regen share; elevation off a line [m]; repeated rows; "
-          "start battery / ambient [C]")
+    print(
+        "   trip: a [W], b, c; regen share; elevation off a line [m]; repeated rows; "
+        "start battery / ambient [C]"
+    )
     for n in sorted(t for t in trips if t.startswith("TripB")):
         one, raw = trips[n]["one"], trips[n]["raw"]
         own = np.linalg.lstsq(design(one), one["P"] - one["hvac"], rcond=None)[0]
@@ -330,8 +332,10 @@ def main(argv: list[str] | None = None) -> int:
         repeated = int(np.sum(np.all(np.diff(frame, axis=0) == 0, axis=1)))
         pack0 = float(_col(pd.read_csv(args.data / f"{n}.csv.gz", sep=";", encoding="latin-1",
                                        nrows=1), "Battery Temperature")[0])  # fmt: skip
-        print(f"   {n[4:]}: {own[0]:4.0f}, {own[1]:.3f}, {own[2]:.3f}; {regen:.2f}; "
-              f"{np.max(np.abs(z - line)):5.1f}; {repeated}; {pack0:.0f} / {raw['amb'][0]:.1f}")
+        print(
+            f"   {n[4:]}: {own[0]:4.0f}, {own[1]:.3f}, {own[2]:.3f}; {regen:.2f}; "
+            f"{np.max(np.abs(z - line)):5.1f}; {repeated}; {pack0:.0f} / {raw['amb'][0]:.1f}"
+        )
     return 0
 
 

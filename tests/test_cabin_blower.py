@@ -67,8 +67,9 @@ def rhs_of(v, ambient, setpoint=22.0):
 
     def rhs(_t, x):
         cab, loop = x
-        want = ua * (cab - ambient) - gains + cc / v["hvac.control_time_constant_s"] * (
-            setpoint - cab)
+        want = (
+            ua * (cab - ambient) - gains + cc / v["hvac.control_time_constant_s"] * (setpoint - cab)
+        )
         k = k_eff(want, v)
         supply = min(cab + max(want, 0.0) / k, supply_max)
         ask = k * (loop - cab) + cl / v["hvac.loop_time_constant_s"] * (supply - loop)
