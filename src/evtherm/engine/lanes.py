@@ -258,7 +258,7 @@ def lanes_step(
         if table:
             pos_max = w[L_OCV_POS_MAX + k]
             pos_k = w[L_OCV_POS_K + k]
-            pos = w[L_OCV_POS + k]  # soc / 100.0 * pos_max, from the previous row
+            pos = w[L_OCV_POS + k]  # soc * (pos_max / 100), from the previous row
             u_curve = interp_segment(
                 pos, pos_max, pos_k, w[L_OCV_FIRST + k], w[L_OCV_LAST + k], w[L_OCV_K + k],
                 w[L_OCV_K1 + k],
@@ -530,7 +530,7 @@ def lanes_step(
         # reloaded by lanes_block before the next row
         miss = False
         if table:
-            new_pos = new_soc / 100.0 * pos_max
+            new_pos = new_soc * (pos_max / 100.0)  # step.table_position
             interior = (new_pos > 0.0) & (new_pos < pos_max)
             in_segment = (new_pos >= pos_k) & (new_pos < pos_k + 1.0)
             miss = go_on & interior & (in_segment ^ True)
@@ -612,7 +612,7 @@ def load_ambient(w, k, ambient_channel, pressure, lean):
 def load_segment(w, k, ocv_all, offset, n):
     """Lane ``k``'s table segments for its SOC: the voltage's (see ``table`` in
     :func:`lanes_step`) and the resistance-SOC factor's (:func:`.step.soc_segment`)."""
-    pos = w[L_SOC + k] / 100.0 * (n - 1)
+    pos = w[L_SOC + k] * ((n - 1) / 100.0)  # step.table_position
     w[L_OCV_POS + k] = pos
     i = segment_index(pos, n)
     w[L_OCV_K + k] = ocv_all[offset + i]

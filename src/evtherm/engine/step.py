@@ -395,8 +395,12 @@ def interp_offset(tables, offset: int, n: int, soc_pct: float) -> float:
 
 
 def table_position(soc_pct: float, n: int) -> float:
-    """The position of ``soc_pct`` in a uniform SOC table of ``n > 1`` points (0 to n - 1)."""
-    return soc_pct / 100.0 * (n - 1)
+    """The position of ``soc_pct`` in a uniform SOC table of ``n > 1`` points (0 to n - 1):
+    ``soc * ((n - 1)/100)``, one product on the chain from one SOC to the next (the scale, 10
+    for the 1001 points of ``layout.OCV_TABLE_POINTS``, is the run's), where ``soc/100*(n - 1)``
+    put a division on it (full histories of the paper's model on the preset curve 1.03-1.05x,
+    docs/performance.md, "Session 6"). The lock-step lanes compute it alike."""
+    return soc_pct * ((n - 1) / 100.0)
 
 
 def table_segment(tables, offset: int, n: int, pos: float):
