@@ -46,6 +46,37 @@ def paper_terms(params, **values):
     return params.with_values({**RESPONSES_OFF, **PHYSICAL_FORM, **extra})
 
 
+def kernel_call(cycle, params, ambient_C: float, t0_C: float, write_rows):
+    """``(kernel, args)``: the one-run loop (``engine.loop.run``) in the version ``simulate()``
+    takes for ``params``, with the inputs ``simulate()`` hands it for ``cycle`` at a constant
+    ``ambient_C`` from ``t0_C`` and SOC 97 %, compiled or loaded (one call made). ``write_rows``:
+    ``layout.ROWS_VARYING`` as ``simulate()``, or True for every row."""
+    import numpy as np
+
+    from evtherm.engine import compile as engine_compile
+    from evtherm.engine import layout
+    from evtherm.engine.loop import params_version
+    from evtherm.simulation import pressure_channel
+    from evtherm.vehicle import acceleration_backward
+
+    n = len(cycle)
+    speed = np.ascontiguousarray(cycle.speed_mps, dtype=float)
+    time_s = np.ascontiguousarray(cycle.time_s, dtype=float)
+    zero, one = np.zeros(1), np.ones(1)
+    args = (
+        time_s, speed, acceleration_backward(time_s, speed), zero, one, zero, 0, zero, 0,
+        zero, 0, np.array([params.powertrain.aux_current_A]), 0, np.full(n, ambient_C), 1,
+        *pressure_channel(cycle), zero, False, one, 0, layout.ocv_table(params),
+        layout.pack_scalars(params), layout.pack_vehicle(params),
+        t0_C, 97.0, layout.INTEGRATOR_EXACT, layout.ON_INFEASIBLE_STOP, True,
+        np.empty((layout.N_OUTPUTS, n)), write_rows, np.empty(layout.N_SUMMARY),
+        np.empty(layout.N_CONSTANTS),
+    )  # fmt: skip
+    kernel = engine_compile.kernel("run", version=params_version(params))
+    kernel(*args)  # compile / load
+    return kernel, args
+
+
 def median_time(fn, repeats: int, *, setup=None, warmup: int = 1) -> float:
     """Median wall time of ``fn()`` over ``repeats`` calls [s] (``setup()`` untimed before each)."""
     for _ in range(warmup):

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import CYCLES_DIR, machine_line, median_time, smoke_flag  # noqa: E402
+from _common import CYCLES_DIR, kernel_call, machine_line, median_time, smoke_flag  # noqa: E402
 
 
 def build_kernels():
@@ -80,11 +80,7 @@ def build_kernels():
 def main() -> int:
     from evtherm import load_params, simulate
     from evtherm.cycles import read_cycle_file
-    from evtherm.engine import compile as engine_compile
     from evtherm.engine import layout
-    from evtherm.engine.loop import params_version
-    from evtherm.simulation import pressure_channel
-    from evtherm.vehicle import acceleration_backward
 
     smoke = smoke_flag()
     repeats = 21 if smoke else 401
@@ -114,20 +110,7 @@ def main() -> int:
     )
 
     # the kernel simulate() runs for the default preset, alone, and simulate() itself
-    speed = np.ascontiguousarray(udds.speed_mps, dtype=float)
-    time_s = np.ascontiguousarray(udds.time_s, dtype=float)
-    zero, one = np.zeros(1), np.ones(1)
-    args = (
-        time_s, speed, acceleration_backward(time_s, speed), zero, one, zero, 0, zero, 0,
-        zero, 0, np.array([params.powertrain.aux_current_A]), 0, np.full(n, 22.0), 1,
-        *pressure_channel(udds), zero, False, one, 0, layout.ocv_table(params),
-        layout.pack_scalars(params), layout.pack_vehicle(params),
-        25.0, 97.0, layout.INTEGRATOR_EXACT, layout.ON_INFEASIBLE_STOP, True,
-        np.empty((layout.N_OUTPUTS, n)), layout.ROWS_VARYING, np.empty(layout.N_SUMMARY),
-        np.empty(layout.N_CONSTANTS),
-    )  # fmt: skip
-    kernel = engine_compile.kernel("run", version=params_version(params))
-    kernel(*args)
+    kernel, args = kernel_call(udds, params, 22.0, 25.0, layout.ROWS_VARYING)
     t_kernel = median_time(lambda: kernel(*args), repeats)
     t_simulate = median_time(lambda: simulate(udds, params).summary, repeats)
     overhead = t_simulate - t_kernel

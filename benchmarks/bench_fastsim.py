@@ -26,6 +26,7 @@ from _common import (  # noqa: E402
     PHYSICAL_FORM,
     RESPONSES_OFF,
     fmt_time,
+    kernel_call,
     machine_line,
     median_time,
     smoke_flag,
@@ -128,28 +129,10 @@ def fastsim_timing(cycle_path: Path, repeats: int):
 def evtherm_timings(cycle, params, repeats: int) -> dict:
     from evtherm import simulate
     from evtherm.batch import run_arrays
-    from evtherm.engine import compile as engine_compile
     from evtherm.engine import layout
-    from evtherm.engine.loop import params_version
-    from evtherm.simulation import pressure_channel
-    from evtherm.vehicle import acceleration_backward
 
-    n = len(cycle)
-    # the bare kernel (engine.loop.run), with the inputs simulate hands it
-    speed = np.ascontiguousarray(cycle.speed_mps, dtype=float)
-    time_s = np.ascontiguousarray(cycle.time_s, dtype=float)
-    zero, one = np.zeros(1), np.ones(1)
-    args = (
-        time_s, speed, acceleration_backward(time_s, speed), zero, one, zero, 0, zero, 0,
-        zero, 0, np.array([params.powertrain.aux_current_A]), 0, np.full(n, 22.0), 1,
-        *pressure_channel(cycle), zero, False, one, 0, layout.ocv_table(params),
-        layout.pack_scalars(params), layout.pack_vehicle(params),
-        22.0, 97.0, layout.INTEGRATOR_EXACT, layout.ON_INFEASIBLE_STOP, True,
-        np.empty((layout.N_OUTPUTS, n)), layout.ROWS_VARYING, np.empty(layout.N_SUMMARY),
-        np.empty(layout.N_CONSTANTS),
-    )  # fmt: skip
-    # the compiled version simulate() takes for these parameters (engine.loop.params_version)
-    kernel = engine_compile.kernel("run", version=params_version(params))
+    # the bare kernel (engine.loop.run), with the inputs simulate hands it, in its version
+    kernel, args = kernel_call(cycle, params, 22.0, 22.0, layout.ROWS_VARYING)
     return {
         "simulate()": median_time(lambda: simulate(cycle, params).summary, repeats),
         "run_arrays()": median_time(lambda: run_arrays(cycle, params), repeats),

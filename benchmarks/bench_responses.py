@@ -29,6 +29,7 @@ from _common import (  # noqa: E402
     CYCLES_DIR,
     RESPONSES_OFF,
     fmt_time,
+    kernel_call,
     machine_line,
     median_time,
     smoke_flag,
@@ -47,33 +48,6 @@ ALL_ON = {
     "vehicle.air_density_from_ambient": 1.0,
     "vehicle.rolling_resistance_per_K": 0.01,
 }
-
-
-def kernel_call(cycle, params, ambient_C: float):
-    """``(kernel, args)``: the one-run loop in the version ``simulate()`` takes for
-    ``params``, with the inputs it hands it (rows written), at a constant ambient."""
-    from evtherm.engine import compile as engine_compile
-    from evtherm.engine import layout
-    from evtherm.engine.loop import params_version
-    from evtherm.simulation import pressure_channel
-    from evtherm.vehicle import acceleration_backward
-
-    n = len(cycle)
-    speed = np.ascontiguousarray(cycle.speed_mps, dtype=float)
-    time_s = np.ascontiguousarray(cycle.time_s, dtype=float)
-    zero, one = np.zeros(1), np.ones(1)
-    args = (
-        time_s, speed, acceleration_backward(time_s, speed), zero, one, zero, 0, zero, 0,
-        zero, 0, np.array([params.powertrain.aux_current_A]), 0, np.full(n, ambient_C), 1,
-        *pressure_channel(cycle), zero, False, one, 0, layout.ocv_table(params),
-        layout.pack_scalars(params), layout.pack_vehicle(params),
-        ambient_C, 97.0, layout.INTEGRATOR_EXACT, layout.ON_INFEASIBLE_STOP, True,
-        np.empty((layout.N_OUTPUTS, n)), True, np.empty(layout.N_SUMMARY),
-        np.empty(layout.N_CONSTANTS),
-    )  # fmt: skip
-    kernel = engine_compile.kernel("run", version=params_version(params))
-    kernel(*args)  # compile / load
-    return kernel, args
 
 
 def main() -> int:
@@ -133,7 +107,7 @@ def main() -> int:
     print("\none-run kernel (engine.loop.run, the version simulate() takes) on UDDS at -5 C")
     kernel_s = {}
     for label, params in variants.items():
-        kernel, args = kernel_call(udds, params, -5.0)
+        kernel, args = kernel_call(udds, params, -5.0, -5.0, True)
         kernel_s[label] = median_time(lambda k=kernel, a=args: k(*a), max(repeats, 5) * 20)
         print(f"  {label:15s}: {kernel_s[label] * 1e6:.1f} us, "
               f"{kernel_s[label] / len(udds) * 1e9:.1f} ns per step")  # fmt: skip
