@@ -106,6 +106,21 @@ def test_soc_segment_without_a_table_is_one(term):
         assert at_segment(c, 1, 0, soc, soc_k, f_k, s_k) == 1.0
 
 
+def _current_near_limits(u_oc, r, charge, discharge, widest, anywhere):
+    """A random current at a relative distance of 1e-16 to
+    ``10**widest`` from one of the limits' own currents (:func:`step.current_at_power`), the
+    power maximum ``U_oc/(2R)`` or zero, or with probability ``anywhere`` uniform in
+    ``+-1.2 peak``."""
+    peak = u_oc / (2.0 * r) if r > 0.0 else 2000.0
+    i_min = step.current_at_power(-(charge if charge < math.inf else 0.0), u_oc, r)
+    i_max = step.current_at_power(discharge if discharge < math.inf else 0.0, u_oc, r)
+    anchor = RNG.choice([i_min, i_max, peak, 0.0])
+    current = anchor * (1.0 + RNG.choice([-1.0, 1.0]) * 10.0 ** RNG.uniform(-16, widest))
+    if RNG.random() < anywhere:
+        current = RNG.uniform(-1.2 * peak, 1.2 * peak)
+    return current
+
+
 def test_within_limits_only_where_limit_current_returns_the_current(term):
     within, limit = term("within_limits"), term("limit_current")
     kept = 0
@@ -114,14 +129,7 @@ def test_within_limits_only_where_limit_current_returns_the_current(term):
         r = RNG.choice([0.0, RNG.uniform(0.01, 0.3)])
         charge = RNG.choice([math.inf, 0.0, RNG.uniform(1e3, 8e4)])
         discharge = RNG.choice([math.inf, 0.0, RNG.uniform(1e4, 1.5e5)])
-        # currents around the limits' own currents and the power maximum, and anywhere
-        peak = u_oc / (2.0 * r) if r > 0.0 else 2000.0
-        i_min = step.current_at_power(-(charge if charge < math.inf else 0.0), u_oc, r)
-        i_max = step.current_at_power(discharge if discharge < math.inf else 0.0, u_oc, r)
-        anchor = RNG.choice([i_min, i_max, peak, 0.0])
-        current = anchor * (1.0 + RNG.choice([-1.0, 1.0]) * 10.0 ** RNG.uniform(-16, -2))
-        if RNG.random() < 0.5:
-            current = RNG.uniform(-1.2 * peak, 1.2 * peak)
+        current = _current_near_limits(u_oc, r, charge, discharge, -2, 0.5)
         if within(current, u_oc, r, charge, discharge):
             kept += 1
             got, flag = limit(current, u_oc, r, charge, discharge)
@@ -195,13 +203,7 @@ def test_within_limit_bounds_only_where_the_limits_return_the_current(term):
             r = RNG.choice([0.0, RNG.uniform(0.01, 0.3)])
             # currents around the limits' own currents in this state, and anywhere
             charge, discharge = _limits_at(c, soc, temperature)
-            peak = u_oc / (2.0 * r) if r > 0.0 else 2000.0
-            i_min = step.current_at_power(-(charge if charge < math.inf else 0.0), u_oc, r)
-            i_max = step.current_at_power(discharge if discharge < math.inf else 0.0, u_oc, r)
-            anchor = RNG.choice([i_min, i_max, peak, 0.0])
-            current = anchor * (1.0 + RNG.choice([-1.0, 1.0]) * 10.0 ** RNG.uniform(-16, -1))
-            if RNG.random() < 0.4:
-                current = RNG.uniform(-1.2 * peak, 1.2 * peak)
+            current = _current_near_limits(u_oc, r, charge, discharge, -1, 0.4)
             state = (current, u_oc, r, soc, temperature)
             if bounds(c, 1, 0, current, u_oc, r, soc, temperature):
                 taken += 1
