@@ -872,6 +872,17 @@ def bootstrap_intervals(fit: dict, boots: list[dict]) -> dict:
     }  # fmt: skip
 
 
+def bound_note(key, value, keys, low, high, scale):
+    """``"  (at its bound)"`` when ``value`` of fitted ``key`` sits within 0.1 % of its lower or
+    upper bound (``low[i]*scale[i]``, ``high[i]*scale[i]`` for ``key = keys[i]``), else ``""``
+    (a key outside ``keys`` has no bound)."""
+    if key not in keys:
+        return ""
+    i = keys.index(key)
+    lo, hi = low[i] * scale[i], high[i] * scale[i]
+    return "  (at its bound)" if value <= lo * 1.001 or value >= hi * 0.999 else ""
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data" / "bmw-i3-tum")
@@ -970,12 +981,7 @@ def main(argv=None) -> None:
             if not interior and k in INTERIOR_KEYS:
                 continue
             lo, hi = nodes_intervals[k]
-            at_bound = ""
-            if k in NODES_KEYS:
-                i = NODES_KEYS.index(k)
-                low, high = NODES_LOW[i] * NODES_SCALE[i], NODES_HIGH[i] * NODES_SCALE[i]
-                if v <= low * 1.001 or v >= high * 0.999:
-                    at_bound = "  (at its bound)"
+            at_bound = bound_note(k, v, NODES_KEYS, NODES_LOW, NODES_HIGH, NODES_SCALE)
             print(f"{k:30s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]{at_bound}")
         if not interior:
             summer_fit, summer_intervals = summer_refit(summer, nodes_fit, args.boot, args.seed + 3)
@@ -1009,12 +1015,7 @@ def main(argv=None) -> None:
             if k == "cost" or (not on and k == "blower_conductance_W_K"):
                 continue
             lo, hi = b_intervals[k]
-            at_bound = ""
-            if k in BLOWER_KEYS:
-                i = BLOWER_KEYS.index(k)
-                low, high = BLOWER_LOW[i] * BLOWER_SCALE[i], BLOWER_HIGH[i] * BLOWER_SCALE[i]
-                if v <= low * 1.001 or v >= high * 0.999:
-                    at_bound = "  (at its bound)"
+            at_bound = bound_note(k, v, BLOWER_KEYS, BLOWER_LOW, BLOWER_HIGH, BLOWER_SCALE)
             print(f"{k:30s} {v:12.4g}   [{lo:.4g}, {hi:.4g}]{at_bound}")
         report |= {
             tag: b_fit,
