@@ -174,8 +174,9 @@ def pack_params(params_list: Sequence[Params | str]) -> PackedParams:
         bounds[i] = start, start + table.size
     return PackedParams(
         plist,
-        np.array([pack_scalars(p) for p in plist]),
-        np.array([vehicle_vector(p) for p in plist]),
+        # the sets' kept vectors, read only (copy=False): the 2-D arrays are the copies
+        np.array([pack_scalars(p, copy=False) for p in plist]),
+        np.array([vehicle_vector(p, copy=False) for p in plist]),
         bounds,
         np.ascontiguousarray(np.concatenate(tables), dtype=float),
         np.array([p.thermal.ambient_C for p in plist], dtype=float),
