@@ -19,7 +19,13 @@ from .cycles import Cycle, load_cycle
 from .engine import compile as engine_compile
 from .engine import layout as L
 from .engine.layout import ocv_table, option_codes, pack_scalars, pack_vehicle
-from .engine.loop import params_version, run_parts
+from .engine.loop import (
+    MOTION_INTERVAL,
+    MOTION_PAPER,
+    MOTION_ROWS,
+    params_version,
+    run_parts,
+)
 from .errors import InfeasibleError, InputError
 from .params import Params, load_params
 from .thermal import heat_terms_W
@@ -174,6 +180,7 @@ def simulate(
         cycle = load_cycle(cycle)
     if not isinstance(params, Params):
         params = load_params(params)
+    plan = params.__dict__.get("_simulate_plan") or _plan(params)
     if integrator == "exact" and drive_from == "speed" and on_infeasible == "stop":
         integrator_code, use_measured, on_infeasible_code = _DEFAULT_OPTIONS
     else:
@@ -193,24 +200,21 @@ def simulate(
     elif cycle.ambient_C is not None:
         ambient, ambient_stride = np.ascontiguousarray(cycle.ambient_C, dtype=float), 1
     else:
-        ambient, ambient_stride = np.array([float(params.thermal.ambient_C)]), 0
+        ambient, ambient_stride = plan.ambient, 0
     if t0_C is None:
-        t0_C = params.thermal.initial_C
+        t0_C = plan.t0_C
     if t0_C is None:
         t0_C = cycle.meta.get("initial_temperature_C", float(ambient[0]))
     if not (type(t0_C) is float and -80.0 <= t0_C <= 150.0):  # noqa: E721 - the common case
         _check_temperature("t0_C", t0_C)
+    meta = cycle.meta
     if soc0_pct is None:
-        soc0_pct = cycle.meta.get("initial_soc_pct", params.battery.soc_initial_pct)
+        soc0_pct = meta.get("initial_soc_pct", plan.soc0_pct) if meta else plan.soc0_pct
     soc0 = float(soc0_pct)
     if not (math.isfinite(soc0) and 0.0 <= soc0 <= 100.0):
         raise InputError(f"soc0_pct = {soc0_pct!r}: expected a value in [0, 100]")
 
-    # the row speed and acceleration of the parameter set's convention (paper or interval)
-    speed_row, accel = np.empty(n), np.empty(n)
-    engine_compile.kernel("motion", _compiled(jit))(
-        time_s, speed, bool(params.vehicle.interval_speed), speed_row, accel
-    )
+    # the rows' speed and acceleration (the parameter set's convention) are the loop's own
     sin_g, cos_g, wind_arr, g_stride = _grade_channels(n, cycle.grade, cycle.wind_mps)
     if cycle.aux_power_W is not None:
         extra, extra_stride = np.ascontiguousarray(cycle.aux_power_W, dtype=float), 1
@@ -219,79 +223,69 @@ def simulate(
     if cycle.aux_current_A is not None:
         aux_current, aux_stride = np.ascontiguousarray(cycle.aux_current_A, dtype=float), 1
     else:
-        aux_current, aux_stride = np.array([float(params.powertrain.aux_current_A)]), 0
+        aux_current, aux_stride = plan.aux_current, 0
     measured = np.ascontiguousarray(cycle.current_A, dtype=float) if use_measured else _ZERO
     # the parameter set's vectors (kept on it, read-only to the loop); a copy only for the
     # options of a charge, which the loop reads among them
-    scalars = pack_scalars(params, copy=False)
+    scalars = plan.scalars
     if (charge_voltage_max_V, soc_target_pct, charge_cutoff_current_A) != (None, None, None):
         scalars = scalars.copy()
-    if charge_voltage_max_V is not None:
-        scalars[L.P_V_MAX] = float(charge_voltage_max_V)
-    if soc_target_pct is not None:
-        scalars[L.P_SOC_TARGET] = float(soc_target_pct)
-    if charge_cutoff_current_A is not None:
-        scalars[L.P_I_CUTOFF] = float(charge_cutoff_current_A)
+        if charge_voltage_max_V is not None:
+            scalars[L.P_V_MAX] = float(charge_voltage_max_V)
+        if soc_target_pct is not None:
+            scalars[L.P_SOC_TARGET] = float(soc_target_pct)
+        if charge_cutoff_current_A is not None:
+            scalars[L.P_I_CUTOFF] = float(charge_cutoff_current_A)
     if cycle.btms_enable is not None:
         btms_enable, btms_stride = np.ascontiguousarray(cycle.btms_enable, dtype=float), 1
     else:
         btms_enable, btms_stride = _ONE, 0
-    pressure, pressure_stride = pressure_channel(cycle)
+    if cycle.elevation_m is not None:
+        pressure, pressure_stride = pressure_channel(cycle)
+    else:
+        pressure, pressure_stride = _NAN, 0
     if cycle.heat_W is not None:
         heat, heat_stride = np.ascontiguousarray(cycle.heat_W, dtype=float), 1
     else:
         heat, heat_stride = _ZERO, 0
-    ocv, vehicle_vector = ocv_table(params), pack_vehicle(params, copy=False)
-    # the compiled version of the loop without the parts of the step this run does not use,
-    # and those parts (their output rows are constants, left to _ColumnBuilder)
-    version = params_version(params)
-    parts = params_parts(params)
-
-    # the kernel's inputs up to the outputs
+    # the compiled version of the loop without the parts of the step this run does not use
+    # (plan.version), and those parts (plan.parts: their output rows are constants, left to
+    # _ColumnBuilder)
     inputs = (
-        time_s, speed_row, accel, sin_g, cos_g, wind_arr, g_stride, extra, extra_stride, heat,
-        heat_stride, aux_current, aux_stride, ambient, ambient_stride, pressure,
-        pressure_stride, measured, use_measured, btms_enable, btms_stride, ocv, scalars,
-        vehicle_vector, float(t0_C), soc0, integrator_code, on_infeasible_code,
+        time_s, speed, _ZERO, plan.motion, sin_g, cos_g, wind_arr, g_stride, extra,
+        extra_stride, heat, heat_stride, aux_current, aux_stride, ambient, ambient_stride,
+        pressure, pressure_stride, measured, use_measured, btms_enable, btms_stride, plan.ocv,
+        scalars, plan.vehicle, float(t0_C), soc0, integrator_code, on_infeasible_code,
         True if stop_at_floor is None else bool(stop_at_floor),
     )  # fmt: skip
-
-    def run_rows(m: int, out, summary_vector, constants):
-        """The kernel on the first ``m`` samples (all of them: ``m = n``)."""
-        args = inputs
-        if m != n:  # only after a guard cut: the inputs with a row per sample, cut to m
-            per_sample = (
-                True, True, True, g_stride, g_stride, g_stride, False, extra_stride, False,
-                heat_stride, False, aux_stride, False, ambient_stride, False, pressure_stride,
-                False, use_measured, False, btms_stride, False, False, False, False, False,
-                False, False, False, False,
-            )  # fmt: skip
-            args = tuple(x[:m] if cut else x for x, cut in zip(inputs, per_sample, strict=True))
-        return engine_compile.kernel("run", jit, steps=m, version=version)(
-            *args, out, _WRITE_ROWS, summary_vector, constants
-        )
-
     out = np.empty((L.N_OUTPUTS, n))
     summary_vector = np.empty(L.N_SUMMARY)
     constants = np.empty(L.N_CONSTANTS)
-    rows, status, infeasible_row, floor_row = run_rows(n, out, summary_vector, constants)
+    compiled = _compiled(jit)
+    run_kernel = engine_compile.kernel("run_core", jit, steps=n, version=plan.version)
+    rows, status, infeasible_row, floor_row = run_kernel(
+        *inputs, out, _WRITE_ROWS, summary_vector, constants
+    )
     if rows == 0:
         raise InfeasibleError(
             f"{cycle.name}: the power demand at the first sample (t = {time_s[0]:.6g} s) exceeds "
             "the pack's maximum (U_oc - R*i_0)^2/(4R); check battery.resistance_ohm or use "
             "--on-infeasible clip"
         )
-    out = out[:, :rows]
-    ambient = ambient[:rows] if ambient_stride else ambient
+    if rows < n:
+        out = out[:, :rows]
+        if ambient_stride:
+            ambient = ambient[:rows]
     summary_vector = summary_vector.tolist()  # floats: indexed many times below
-    warnings = list(cycle.meta.get("warnings", []))
+    warnings = list(meta["warnings"]) if meta and "warnings" in meta else []
     status_name = L.STATUS_NAMES[status]
+    parts = plan.parts
     build = _ColumnBuilder(
-        out, time_s[:rows], speed[:rows], accel[:rows], ambient, params, parts,
-        heat_stride != 0, constants[L.K_AIR_DENSITY],
+        out, time_s, speed, ambient, params, parts, heat_stride != 0,
+        constants[L.K_AIR_DENSITY], plan.interval, compiled,
     )  # fmt: skip
-    written = _written_rows(params, parts, heat_stride != 0)
-    if _sound(out, written, ambient, summary_vector, params, jit):
+    written = plan.written_heat if heat_stride else plan.written
+    if _sound(out, written, ambient, summary_vector, params, compiled):
         frame = None
         # an SOC below 0 is below the floor (in [0, 100]), which the loop notes (S_BELOW_ROW)
         if summary_vector[L.S_SOC_MAX] > 100.0 + 1e-9 or (
@@ -310,27 +304,35 @@ def simulate(
             # the summary of the rows kept, not of the run past its failure: the same kernel
             # on the first `kept` samples gives those rows and their accumulators
             summary_vector = np.empty(L.N_SUMMARY)
-            run_rows(kept, np.empty((L.N_OUTPUTS, kept)), summary_vector, constants)
+            run_kernel(
+                *_cut_inputs(inputs, kept, compiled), np.empty((L.N_OUTPUTS, kept)),
+                _WRITE_ROWS, summary_vector, constants,
+            )  # fmt: skip
             summary_vector = summary_vector.tolist()
-    _physics_warnings(summary_vector, time_s, params, warnings)
-    if params.hvac.enabled and cycle.aux_power_W is not None and np.any(cycle.aux_power_W):
+    if summary_vector[L.S_ETA_NEG_COUNT] or not (
+        -60.0 <= summary_vector[L.S_TEMP_MIN] and summary_vector[L.S_TEMP_MAX] <= 100.0
+    ):
+        _physics_warnings(summary_vector, time_s, params, warnings)
+    if plan.hvac and cycle.aux_power_W is not None and np.any(cycle.aux_power_W):
         warnings.append(
             "hvac_double_count: the drive's aux_power_W channel (a logged heater and A/C?) is "
             "drawn on top of the modelled climate control (hvac.enabled = 1); evtherm validate "
             "--hvac model leaves the logged channel out"
         )
     if frame is None:
-        # without the responses the limit row is LIMIT_NONE throughout (not written)
-        _limit_warnings(
-            time_s[:rows], out[L.O_LIMIT] if parts["responsive"] else None, out[L.O_SOC],
-            summary_vector, warnings, from_summary=True, compiled=_compiled(jit),
-        )  # fmt: skip
+        # without the responses the limit row is LIMIT_NONE throughout (not written): no
+        # limit acted, and an SOC above 100 % is the one warning left to look for
+        if parts["responsive"] or summary_vector[L.S_SOC_MAX] > 100.0:
+            _limit_warnings(
+                time_s[:rows], out[L.O_LIMIT] if parts["responsive"] else None, out[L.O_SOC],
+                summary_vector, warnings, from_summary=True, compiled=compiled,
+            )  # fmt: skip
     else:
         limit = np.where(frame["trace_miss"] != 0, L.LIMIT_TRACE_MISS, L.LIMIT_NONE)
         limit = np.where(frame["regen_limited"] != 0, L.LIMIT_REGEN, limit)
         _limit_warnings(
             frame["time_s"], limit, frame["soc_pct"], summary_vector, warnings,
-            compiled=_compiled(jit),
+            compiled=compiled,
         )  # fmt: skip
     if infeasible_row >= 0:
         action = (
@@ -344,6 +346,60 @@ def simulate(
         )
     summary = summarise(summary_vector, time_s, params, cycle, status_name, warnings)
     return Result(frame, summary, warnings, params, cycle, status_name, _build=build)
+
+
+def _cut_inputs(inputs: tuple, m: int, compiled: bool) -> tuple:
+    """The loop's inputs (``run_core``'s arguments up to the outputs) on the first ``m``
+    samples (after a guard cut): those with a row per sample cut, the others as they are. The
+    rows' motion is computed here on the whole drive and handed over (``MOTION_ROWS``): the
+    interval's convention takes the last kept row's from the sample after it."""
+    time_s, speed, motion = inputs[0], inputs[1], inputs[3]
+    n = time_s.size
+    speed_row, accel = np.empty(n), np.empty(n)
+    engine_compile.kernel("motion", compiled)(
+        time_s, speed, motion == MOTION_INTERVAL, speed_row, accel
+    )
+    g_stride, extra_stride, heat_stride = inputs[7], inputs[9], inputs[11]
+    aux_stride, ambient_stride, pressure_stride = inputs[13], inputs[15], inputs[17]
+    use_measured, btms_stride = inputs[19], inputs[21]
+    per_sample = (
+        True, True, True, False, g_stride, g_stride, g_stride, False, extra_stride, False,
+        heat_stride, False, aux_stride, False, ambient_stride, False, pressure_stride, False,
+        use_measured, False, btms_stride, False, False, False, False, False, False, False,
+        False, False,
+    )  # fmt: skip
+    rows = (time_s, speed_row, accel, MOTION_ROWS, *inputs[4:])
+    return tuple(x[:m] if cut else x for x, cut in zip(rows, per_sample, strict=True))
+
+
+class _Plan:
+    """What :func:`simulate` hands the loop for one parameter set, computed once and kept on
+    it (a parameter set is immutable): its vectors, voltage table, compiled version and parts,
+    the rows the loop writes, the channels it gives when the drive has none."""
+
+    __slots__ = ("scalars", "vehicle", "ocv", "version", "parts", "motion", "interval",
+                 "ambient", "aux_current", "t0_C", "soc0_pct", "written", "written_heat",
+                 "hvac")  # fmt: skip
+
+
+def _plan(params: Params) -> _Plan:
+    plan = _Plan()
+    plan.scalars = pack_scalars(params, copy=False)
+    plan.vehicle = pack_vehicle(params, copy=False)
+    plan.ocv = ocv_table(params)
+    plan.version = params_version(params)
+    plan.parts = params_parts(params)
+    plan.interval = bool(params.vehicle.interval_speed)
+    plan.motion = MOTION_INTERVAL if plan.interval else MOTION_PAPER
+    plan.ambient = np.array([float(params.thermal.ambient_C)])
+    plan.aux_current = np.array([float(params.powertrain.aux_current_A)])
+    plan.t0_C = params.thermal.initial_C
+    plan.soc0_pct = params.battery.soc_initial_pct
+    plan.written = _written_rows(params, plan.parts, False)
+    plan.written_heat = _written_rows(params, plan.parts, True)
+    plan.hvac = bool(params.hvac.enabled)
+    object.__setattr__(params, "_simulate_plan", plan)
+    return plan
 
 
 _DEFAULT_OPTIONS = (L.INTEGRATOR_EXACT, False, L.ON_INFEASIBLE_STOP)
@@ -368,17 +424,22 @@ class _ColumnBuilder:
 
     The loop writes the rows that vary in the run (``layout.ROWS_VARYING``); those of the
     parts of the step the run does not use (``parts``: :func:`params_parts`) hold their
-    constants (:data:`evtherm.engine.layout.CONSTANT_ROWS`), filled in here."""
+    constants (:data:`evtherm.engine.layout.CONSTANT_ROWS`), filled in here. The rows' speed
+    and acceleration, which the loop computes as it goes, are computed again here for the
+    acceleration column (:func:`evtherm.engine.arrays.motion_rows`, the same arithmetic) from
+    the whole drive (``time_s``, ``speed``), cut to the run's rows."""
 
-    __slots__ = ("out", "time_s", "speed", "accel", "ambient", "params", "parts", "heat",
-                 "air_density")  # fmt: skip
+    __slots__ = ("out", "time_s", "speed", "ambient", "params", "parts", "heat",
+                 "air_density", "interval", "compiled")  # fmt: skip
 
     def __init__(
-        self, out, time_s, speed, accel, ambient, params: Params, parts, heat, air_density
-    ) -> None:
-        self.out, self.time_s, self.speed, self.accel = out, time_s, speed, accel
+        self, out, time_s, speed, ambient, params: Params, parts, heat, air_density,
+        interval=False, compiled=True,
+    ) -> None:  # fmt: skip
+        self.out, self.time_s, self.speed = out, time_s, speed
         self.ambient, self.params, self.parts = ambient, params, parts
         self.heat, self.air_density = heat, air_density
+        self.interval, self.compiled = interval, compiled
 
     def fill_constants(self) -> None:
         """The rows the loop left to the caller, with their constants."""
@@ -393,8 +454,15 @@ class _ColumnBuilder:
     def __call__(self) -> dict[str, np.ndarray]:
         self.fill_constants()
         out, params = self.out, self.params
-        if self.ambient.size != out.shape[1]:  # a constant ambient (one value)
-            self.ambient = np.full(out.shape[1], self.ambient[0])
+        rows = out.shape[1]
+        n = self.time_s.size
+        speed_row, accel = np.empty(n), np.empty(n)
+        engine_compile.kernel("motion", self.compiled)(
+            self.time_s, self.speed, self.interval, speed_row, accel
+        )
+        time_s, speed, accel = self.time_s[:rows], self.speed[:rows], accel[:rows]
+        if self.ambient.size == 1:  # a constant ambient (one value, the plan's: not shared)
+            self.ambient = np.full(rows, self.ambient[0])
         current = out[L.O_CURRENT]
         voltage = out[L.O_VOLTAGE]
         temperature = out[L.O_TEMPERATURE]
@@ -405,9 +473,9 @@ class _ColumnBuilder:
         r_factor = out[L.O_R_FACTOR]
         limit = out[L.O_LIMIT]
         columns = {
-            "time_s": self.time_s,
-            "speed_mps": self.speed,
-            "accel_mps2": self.accel,
+            "time_s": time_s,
+            "speed_mps": speed,
+            "accel_mps2": accel,
             "force_N": out[L.O_FORCE],
             "current_A": current,
             "voltage_V": voltage,

@@ -19,28 +19,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from .step import motion_row
+
 
 def motion_rows(time_s, speed_mps, interval, speed_row, accel):
-    """Row speed and acceleration into ``speed_row`` and ``accel`` (as long as the drive).
-
-    ``interval`` False (the paper, Eq. 15): the sample speed and the backward difference,
-    0 at the first row. True: the interval's mean speed and its acceleration, the last row
-    (held over nothing) the last speed and 0."""
+    """Row speed and acceleration into ``speed_row`` and ``accel`` (as long as the drive),
+    :func:`evtherm.engine.step.motion_row` row by row (the one-run loop computes its rows with
+    it as it goes: this pass gives them to the time series)."""
     n = speed_mps.size
-    if n == 0:
-        return
-    if interval:
-        for j in range(n - 1):
-            speed_row[j] = 0.5 * (speed_mps[j] + speed_mps[j + 1])
-            accel[j] = (speed_mps[j + 1] - speed_mps[j]) / (time_s[j + 1] - time_s[j])
-        speed_row[n - 1] = speed_mps[n - 1]
-        accel[n - 1] = 0.0
-    else:
-        speed_row[0] = speed_mps[0]
-        accel[0] = 0.0
-        for j in range(1, n):
-            speed_row[j] = speed_mps[j]
-            accel[j] = (speed_mps[j] - speed_mps[j - 1]) / (time_s[j] - time_s[j - 1])
+    for j in range(n):
+        speed_row[j], accel[j] = motion_row(time_s, speed_mps, j, n, interval)
 
 
 def motion_rows_numpy(time_s, speed_mps, interval, speed_row, accel):

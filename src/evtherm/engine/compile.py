@@ -32,6 +32,8 @@ from typing import Any
 #: name -> (module, function, parallel)
 REGISTRY: dict[str, tuple[str, str, bool]] = {
     "run": ("evtherm.engine.loop", "run", False),
+    # simulate()'s: the loop with the rows' motion and the outputs' magnitude in it
+    "run_core": ("evtherm.engine.loop", "run_core", False),
     "runs": ("evtherm.engine.loop", "runs_kernel", True),
     # the lock-step batch: one kernel per version of the step, see lanes_kernel() below
     "lanes": ("evtherm.engine.lanes", "lanes_version", True),
@@ -57,7 +59,7 @@ PLAIN: dict[str, str] = {
 FASTMATH: dict[str, set[str]] = {"magnitude": {"reassoc"}}
 #: The functions of a kernel module that its kernels call (compiled with them, not inlined).
 HELPERS: dict[str, tuple[str, ...]] = {
-    "evtherm.engine.loop": ("run", "batch_run"),
+    "evtherm.engine.loop": ("run_core", "run", "batch_run"),
     "evtherm.engine.lanes": (
         "lanes_step",
         "load_segment",
@@ -72,6 +74,7 @@ HELPERS: dict[str, tuple[str, ...]] = {
 #: What a kernel is called for, in the line printed during a long compile.
 PURPOSE = {
     "run": "simulation",
+    "run_core": "simulation",
     "runs": "batch (per run)",
     "lanes": "batch",
     "online": "online step",
@@ -96,7 +99,10 @@ _state: dict[str, Any] = {}
 #: Kernels whose plain-Python version runs on lists of floats (the arguments are converted,
 #: the outputs named here copied back): NumPy scalars in a Python loop are several times
 #: slower than floats.
-ON_LISTS: dict[str, tuple[str, ...]] = {"run": ("out", "summary", "c")}
+ON_LISTS: dict[str, tuple[str, ...]] = {
+    "run": ("out", "summary", "c"),
+    "run_core": ("out", "summary", "c"),
+}
 #: With ``jit="auto"`` (the default of :func:`evtherm.simulate` and
 #: :func:`evtherm.simulate_batch`), a process that has not loaded numba runs its first steps as
 #: plain Python, up to this many in all (the runs of every kernel counted together): importing
@@ -159,7 +165,7 @@ def resolve_jit(jit: bool | str, steps: int) -> bool:
 
 
 #: The kernels with versions of the one run (:data:`evtherm.engine.loop.VERSION_GENERAL`...).
-RUN_VERSIONED = ("run", "runs", "batch_run")
+RUN_VERSIONED = ("run", "run_core", "runs", "batch_run")
 #: The version with every part decided at run time (the plain-Python module's).
 FULL_VERSION = (True, True, True)
 

@@ -120,6 +120,7 @@ from .step import (
     loop_phi,
     loop_step,
     loop_terms,
+    motion_row,
     nodes_phi,
     nodes_step,
     nodes_terms,
@@ -195,7 +196,7 @@ def run(
     ocv_table_V, scalars, vehicle, t0_C, soc0_pct, integrator, on_infeasible, stop_at_floor, out,
     write_rows, summary, c,
 ):  # fmt: skip
-    """The one time loop. Inputs indexed ``x[j * stride]`` (stride 0: a constant channel).
+    """The one time loop. Inputs indexed ``x[j * stride]`` (stride 1, or 0: a constant channel).
 
     The traction demand is computed from the speed, acceleration, grade (its sine and cosine)
     and wind and the ``vehicle`` vector; ``extra_W`` is electrical power added to it, ``heat_W``
@@ -210,7 +211,48 @@ def run(
     scalars (several times faster; :func:`evtherm.engine.compile.kernel` does it for a plain
     run). Returns ``(rows, status, infeasible_row, floor_row)``.
     """
+    return run_core(
+        time_s, speed_mps, accel_mps2, MOTION_ROWS, sin_grade, cos_grade, wind_mps,
+        grade_stride, extra_W, extra_stride, heat_W, heat_stride, aux_current_A, aux_stride,
+        ambient_C, ambient_stride, pressure_Pa, pressure_stride, measured_current_A,
+        use_measured, btms_enable, btms_stride, ocv_table_V, scalars, vehicle, t0_C, soc0_pct,
+        integrator, on_infeasible, stop_at_floor, out, write_rows, summary, c,
+    )  # fmt: skip
+
+
+#: ``motion`` of :func:`run_core`: ``speed_mps`` and ``accel_mps2`` are the rows' speed and
+#: acceleration (a batch computes them beforehand), or the drive's sample speeds, the rows'
+#: computed in the loop (:func:`.step.motion_row`) in the paper's or the interval's convention
+MOTION_ROWS = 0
+MOTION_PAPER = 1
+MOTION_INTERVAL = 2
+
+
+def run_core(
+    time_s, speed_mps, accel_mps2, motion, sin_grade, cos_grade, wind_mps, grade_stride,
+    extra_W, extra_stride, heat_W, heat_stride, aux_current_A, aux_stride, ambient_C,
+    ambient_stride, pressure_Pa, pressure_stride, measured_current_A, use_measured, btms_enable,
+    btms_stride, ocv_table_V, scalars, vehicle, t0_C, soc0_pct, integrator, on_infeasible,
+    stop_at_floor, out, write_rows, summary, c,
+):  # fmt: skip
+    """:func:`run` with the rows' motion computed in the loop when ``motion`` says so
+    (:data:`MOTION_PAPER`, :data:`MOTION_INTERVAL`: ``speed_mps`` holds the sample speeds,
+    ``accel_mps2`` is not read): :func:`evtherm.simulate`'s, one pass over the drive instead
+    of two."""
     n = len(time_s)
+    # a channel's row j is x[j & mask]: mask -1 (every bit) for stride 1, 0 for stride 0; an
+    # index known not negative, which spares the wraparound of a negative one on every load
+    for stride in (grade_stride, extra_stride, heat_stride, aux_stride, ambient_stride,
+                   pressure_stride, btms_stride):  # fmt: skip
+        if stride != 0 and stride != 1:
+            raise ValueError("engine.loop.run: a channel's stride is 0 or 1")
+    grade_mask = -grade_stride
+    extra_mask = -extra_stride
+    heat_mask = -heat_stride
+    aux_mask = -aux_stride
+    ambient_mask = -ambient_stride
+    pressure_mask = -pressure_stride
+    btms_mask = -btms_stride
     run_constants(scalars, vehicle, c, 1, 0)
     soc_floor = c[K_SOC_FLOOR]
     soc_target = c[K_SOC_TARGET]
@@ -321,8 +363,12 @@ def run(
     ocv_last = ocv_table_V[n_ocv - 1]
     ocv_k, ocv_v0, ocv_v1 = math.nan, ocv_first, ocv_first
     for j in range(n):
-        g = j * grade_stride
-        speed = speed_mps[j]
+        g = j & grade_mask
+        if motion == MOTION_ROWS:
+            speed = speed_mps[j]
+            accel = accel_mps2[j]
+        else:
+            speed, accel = motion_row(time_s, speed_mps, j, n, motion == MOTION_INTERVAL)
         if n_ocv == 1:
             u_curve = ocv_first
         else:
@@ -331,10 +377,10 @@ def run(
                 ocv_k, ocv_v0, ocv_v1 = table_segment(ocv_table_V, 0, n_ocv, pos)
             u_curve = interp_segment(pos, n_ocv - 1, ocv_k, ocv_first, ocv_last, ocv_v0, ocv_v1)
         measured = measured_current_A[j] if use_measured else 0.0
-        ambient = ambient_C[j * ambient_stride]
-        pressure = pressure_Pa[j * pressure_stride]
-        extra = extra_W[j * extra_stride]
-        heat = heat_W[j * heat_stride]
+        ambient = ambient_C[j & ambient_mask]
+        pressure = pressure_Pa[j & pressure_mask]
+        extra = extra_W[j & extra_mask]
+        heat = heat_W[j & heat_mask]
         if cabin:
             if interior:
                 # the interior mass: cab_tau, int_rate, loop_rate are the nodes' rates at t_j
@@ -362,9 +408,9 @@ def run(
         # a branch the processor predicts; the lock-step lanes take it as a constant instead
         (mode, btms_heat, btms_elec, force, current, feasible, cv_phase, voltage, tau, eta,
          u_oc, r_factor, rho, limit) = row_at(
-            c, 1, 0, mode, temperature, soc, u_curve, aux_current_A[j * aux_stride], speed,
-            accel_mps2[j], sin_grade[g], cos_grade[g], wind_mps[g], extra, ambient, pressure,
-            btms_enable[j * btms_stride], measured, use_measured, general, resistive, responsive,
+            c, 1, 0, mode, temperature, soc, u_curve, aux_current_A[j & aux_mask], speed,
+            accel, sin_grade[g], cos_grade[g], wind_mps[g], extra, ambient, pressure,
+            btms_enable[j & btms_mask], measured, use_measured, general, resistive, responsive,
             heat, soc_f, True,
         )  # fmt: skip
         if not feasible:
@@ -413,10 +459,15 @@ def run(
             summary[S_TEMP_FIRST] = temperature
         else:
             step_s = t_j - prev_time
-            btms_energy_J += prev_btms_elec * step_s
-            hvac_energy_J += prev_hvac_elec * step_s
-            trace_miss_s += step_s if prev_limit == LIMIT_TRACE_MISS else 0.0
-            regen_limited_s += step_s if prev_limit == LIMIT_REGEN else 0.0
+            # without a part its sums stay 0.0 (its power is 0.0 and its limit LIMIT_NONE on
+            # every row; 0.0 * step_s is 0.0, the steps being finite): left out
+            if general:
+                btms_energy_J += prev_btms_elec * step_s
+            if cabin:
+                hvac_energy_J += prev_hvac_elec * step_s
+            if responsive:
+                trace_miss_s += step_s if prev_limit == LIMIT_TRACE_MISS else 0.0
+                regen_limited_s += step_s if prev_limit == LIMIT_REGEN else 0.0
         temp_max = max(temp_max, temperature)
         temp_min = min(temp_min, temperature)
         current_max = max(current_max, current)

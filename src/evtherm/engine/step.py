@@ -270,7 +270,7 @@ STEP_FUNCTIONS = (
     "battery_demand", "solve_current", "cv_clip", "terminal_voltage", "heat_coefficients",
     "run_constants", "row", "row_at", "ambient_terms", "row_demand", "row_limits", "row_finish",
     "advance",
-    "distance_step",
+    "distance_step", "motion_row",
     # responses to temperature and load (issue 11)
     "exp_small", "two_to", "resistance_factor", "soc_knot", "soc_factor", "soc_segment",
     "soc_factor_segment", "ocv_at_temperature", "pressure_at_elevation", "air_density",
@@ -1680,3 +1680,21 @@ def advance(temperature, charge_Ah, energy_Wh, soc, tau, eta, current, voltage, 
 def distance_step(distance_km, speed, dt):
     """Distance after ``dt`` at the row's speed [km] (Eq. 20)."""
     return distance_km + speed * dt * KM_PER_M
+
+
+def motion_row(time_s, speed_mps, j, n, interval):
+    """``(speed, acceleration)`` row ``j`` of a drive of ``n`` samples is computed with, in the
+    convention of :func:`evtherm.vehicle.step_motion` (the documented NumPy function, held
+    equal to this by ``tests/test_output_check.py``): ``interval`` False (the paper, Eq. 15),
+    the sample speed and the backward difference (0 at the first row); True, the interval's
+    mean speed and its acceleration (the last row, held over nothing, the last speed and 0)."""
+    if interval:
+        if j < n - 1:
+            return (
+                0.5 * (speed_mps[j] + speed_mps[j + 1]),
+                (speed_mps[j + 1] - speed_mps[j]) / (time_s[j + 1] - time_s[j]),
+            )
+        return speed_mps[j], 0.0
+    if j == 0:
+        return speed_mps[0], 0.0
+    return speed_mps[j], (speed_mps[j] - speed_mps[j - 1]) / (time_s[j] - time_s[j - 1])
