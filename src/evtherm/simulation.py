@@ -8,6 +8,7 @@ builds the time series and summary of the contract.
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -215,7 +216,11 @@ def simulate(
         raise InputError(f"soc0_pct = {soc0_pct!r}: expected a value in [0, 100]")
 
     # the rows' speed and acceleration (the parameter set's convention) are the loop's own
-    sin_g, cos_g, wind_arr, g_stride = _grade_channels(n, cycle.grade, cycle.wind_mps)
+    compiled = _compiled(jit)
+    if cycle.grade is None and cycle.wind_mps is None:
+        sin_g, cos_g, wind_arr, g_stride = _ZERO, _ONE, _ZERO, 0
+    else:
+        sin_g, cos_g, wind_arr, g_stride = _grade_channels(n, cycle.grade, cycle.wind_mps, compiled)
     if cycle.aux_power_W is not None:
         extra, extra_stride = np.ascontiguousarray(cycle.aux_power_W, dtype=float), 1
     else:
@@ -261,7 +266,6 @@ def simulate(
     out = np.empty((L.N_OUTPUTS, n))
     summary_vector = np.empty(L.N_SUMMARY)
     constants = np.empty(L.N_CONSTANTS)
-    compiled = _compiled(jit)
     run_kernel = engine_compile.kernel("run_core", jit, steps=n, version=plan.version)
     rows, status, infeasible_row, floor_row = run_kernel(
         *inputs, out, _WRITE_ROWS, summary_vector, constants
@@ -724,6 +728,15 @@ def soc_at_range_end(summary: dict) -> float:
     return soc
 
 
+#: The entries of the loop's summary vector that :func:`summarise` reads, in one C call.
+_SUMMARY_ENTRIES = operator.itemgetter(
+    L.S_ROWS, L.S_TIME_FIRST, L.S_TIME_LAST, L.S_DISTANCE_KM, L.S_CHARGE_AH, L.S_ENERGY_WH,
+    L.S_SOC_FIRST, L.S_SOC_LAST, L.S_TEMP_FIRST, L.S_TEMP_LAST, L.S_TEMP_MAX, L.S_TEMP_MIN,
+    L.S_CURRENT_MAX, L.S_CURRENT_MIN, L.S_CURRENT_SQ_SUM, L.S_BTMS_ENERGY_J,
+    L.S_HVAC_ENERGY_J, L.S_CABIN_LAST, L.S_TRACE_MISS_S, L.S_REGEN_LIMITED_S, L.S_BELOW_ROW,
+)  # fmt: skip
+
+
 def summarise(sv, time_s, params: Params, cycle: Cycle, status: str, warnings: list[str]) -> dict:
     """The summary dict of the contract, plus range and time to empty.
 
@@ -732,38 +745,41 @@ def summarise(sv, time_s, params: Params, cycle: Cycle, status: str, warnings: l
     below the SOC floor and the row before it), not from the time series.
     """
     # sv holds Python floats (the loop's vector as a list): one dict, no conversions
-    rows = int(sv[L.S_ROWS])
-    duration = sv[L.S_TIME_LAST] - sv[L.S_TIME_FIRST]
-    distance = sv[L.S_DISTANCE_KM]
-    energy_kWh = sv[L.S_ENERGY_WH] / 1000.0
-    soc0 = sv[L.S_SOC_FIRST]
+    (rows, time_first, time_last, distance, charge, energy_Wh, soc0, soc_last, temp_first,
+     temp_last, temp_max, temp_min, current_max, current_min, current_sq_sum, btms_J, hvac_J,
+     cabin_last, trace_miss_s, regen_limited_s, below) = _SUMMARY_ENTRIES(sv)  # fmt: skip
+    rows = int(rows)
+    duration = time_last - time_first
+    energy_kWh = energy_Wh / 1000.0
     floor = params.battery.soc_floor_pct
-    cabin_last = sv[L.S_CABIN_LAST]
+    range_km, time_to_empty_s, range_basis = _range(sv, floor, duration, distance, status)
     summary: dict[str, Any] = {
         "duration_s": duration,
         "distance_km": distance,
-        "charge_Ah": sv[L.S_CHARGE_AH],
+        "charge_Ah": charge,
         "energy_kWh": energy_kWh,
         "consumption_Wh_per_km": energy_kWh * 1000.0 / distance if distance > 0 else None,
         "soc_initial_pct": soc0,
-        "soc_final_pct": sv[L.S_SOC_LAST],
-        "temperature_initial_C": sv[L.S_TEMP_FIRST],
-        "temperature_final_C": sv[L.S_TEMP_LAST],
-        "temperature_max_C": sv[L.S_TEMP_MAX],
-        "temperature_min_C": sv[L.S_TEMP_MIN],
+        "soc_final_pct": soc_last,
+        "temperature_initial_C": temp_first,
+        "temperature_final_C": temp_last,
+        "temperature_max_C": temp_max,
+        "temperature_min_C": temp_min,
         "warnings": warnings,
-        **_range(sv, floor, duration, distance, status),
+        "range_km": range_km,
+        "time_to_empty_s": time_to_empty_s,
+        "range_basis": range_basis,
         "status": status,
         "soc_floor_pct": floor,
         "average_speed_kmh": distance / duration * 3600.0 if duration > 0 else 0.0,
-        "current_max_A": sv[L.S_CURRENT_MAX],
-        "current_min_A": sv[L.S_CURRENT_MIN],
-        "current_rms_A": math.sqrt(sv[L.S_CURRENT_SQ_SUM] / rows),
-        "btms_energy_kWh": sv[L.S_BTMS_ENERGY_J] / 3.6e6,
-        "hvac_energy_kWh": sv[L.S_HVAC_ENERGY_J] / 3.6e6,
+        "current_max_A": current_max,
+        "current_min_A": current_min,
+        "current_rms_A": math.sqrt(current_sq_sum / rows),
+        "btms_energy_kWh": btms_J / 3.6e6,
+        "hvac_energy_kWh": hvac_J / 3.6e6,
         "cabin_final_C": cabin_last if math.isfinite(cabin_last) else None,
-        "trace_miss_s": sv[L.S_TRACE_MISS_S],
-        "regen_limited_s": sv[L.S_REGEN_LIMITED_S],
+        "trace_miss_s": trace_miss_s,
+        "regen_limited_s": regen_limited_s,
         "preset": params.name,
         "cycle": cycle.name,
     }
@@ -772,9 +788,9 @@ def summarise(sv, time_s, params: Params, cycle: Cycle, status: str, warnings: l
             f"terminal voltage under load fell below the cut-off "
             f"(battery.cutoff_voltage_V = {params.battery.cutoff_voltage_V:g} V) at "
             f"t = {time_s[rows - 1]:.0f} s after {distance:.2f} km, SOC "
-            f"{float(sv[L.S_SOC_LAST]):.1f} %; the run stops there"
+            f"{float(soc_last):.1f} %; the run stops there"
         )
-    below = int(sv[L.S_BELOW_ROW])
+    below = int(below)
     if soc0 <= floor:
         warnings.append(
             f"SOC starts at or below the floor ({soc0:g} % <= {floor:g} %): no range left"
@@ -782,8 +798,8 @@ def summarise(sv, time_s, params: Params, cycle: Cycle, status: str, warnings: l
         )
     elif status == "soc-floor":
         warnings.append(
-            f"SOC reached the floor ({floor:g} %) at t = {summary['time_to_empty_s']:.0f} s "
-            f"after {summary['range_km']:.2f} km; the run stops there"
+            f"SOC reached the floor ({floor:g} %) at t = {time_to_empty_s:.0f} s "
+            f"after {range_km:.2f} km; the run stops there"
         )
     elif below >= 0:
         warnings.append(
@@ -792,37 +808,38 @@ def summarise(sv, time_s, params: Params, cycle: Cycle, status: str, warnings: l
     return summary
 
 
-def _range(sv, floor: float, duration: float, distance: float, status: str = "") -> dict:
-    """Distance and time to the SOC floor: reached (interpolated in the step) or extrapolated;
-    or to the row where the BMS cut-off ended the drive (``voltage_cutoff``)."""
+def _range(sv, floor: float, duration: float, distance: float, status: str = "") -> tuple:
+    """``(range_km, time_to_empty_s, range_basis)``: distance and time to the SOC floor,
+    reached (interpolated in the step) or extrapolated; or to the row where the BMS cut-off
+    ended the drive (``voltage_cutoff``)."""
     soc0 = float(sv[L.S_SOC_FIRST])
     soc_last = float(sv[L.S_SOC_LAST])
     if soc0 <= floor:
-        return {"range_km": 0.0, "time_to_empty_s": 0.0, "range_basis": "starts at the floor"}
+        return 0.0, 0.0, "starts at the floor"
     if status == "voltage-cutoff":
         # the terminal voltage under load reached battery.cutoff_voltage_V at the last row,
         # before the SOC reached the floor
-        return {"range_km": distance, "time_to_empty_s": duration, "range_basis": "voltage_cutoff"}
+        return distance, duration, "voltage_cutoff"
     if sv[L.S_BELOW_ROW] > 0:
         soc_prev, soc_b = sv[L.S_BELOW_SOC_PREV], sv[L.S_BELOW_SOC]
         d_prev, d_b = sv[L.S_BELOW_DIST_PREV], sv[L.S_BELOW_DIST]
         t_prev, t_b = sv[L.S_BELOW_TIME_PREV], sv[L.S_BELOW_TIME]
         frac = (soc_prev - floor) / (soc_prev - soc_b)
-        return {
-            "range_km": float(d_prev + frac * (d_b - d_prev)),
-            "time_to_empty_s": float(t_prev + frac * (t_b - t_prev) - sv[L.S_TIME_FIRST]),
-            "range_basis": "reached",
-        }
+        return (
+            float(d_prev + frac * (d_b - d_prev)),
+            float(t_prev + frac * (t_b - t_prev) - sv[L.S_TIME_FIRST]),
+            "reached",
+        )
     used_pct = soc0 - soc_last
     remaining_pct = soc_last - floor
     if used_pct <= 0:
-        return {"range_km": None, "time_to_empty_s": None, "range_basis": "no net discharge"}
+        return None, None, "no net discharge"
     scale = 1.0 + remaining_pct / used_pct
-    return {
-        "range_km": float(distance * scale) if distance > 0 else None,
-        "time_to_empty_s": float(duration * scale),
-        "range_basis": "extrapolated from the drive's consumption",
-    }
+    return (
+        float(distance * scale) if distance > 0 else None,
+        float(duration * scale),
+        "extrapolated from the drive's consumption",
+    )
 
 
 _ZERO = np.zeros(1)
@@ -831,13 +848,14 @@ _NAN = np.full(1, np.nan)
 _TRUE = np.ones(1, dtype=bool)
 
 
-def _grade_channels(n: int, grade, wind):
+def _grade_channels(n: int, grade, wind, compiled: bool = True):
     """A drive's grade and wind (None, or one value per sample) as the loop's channels: their
-    sine, cosine and wind, with one shared stride, 0 when both are constant."""
-    # count_nonzero: np.any's answer (NaN counts as nonzero) at a third of its cost on UDDS
-    if grade is not None and not np.count_nonzero(grade):
+    sine, cosine and wind, with one shared stride, 0 when both are constant (0 throughout:
+    :func:`evtherm.engine.arrays.all_zero`, compiled or NumPy's ``count_nonzero``)."""
+    all_zero = engine_compile.kernel("all_zero", compiled)
+    if grade is not None and all_zero(np.ascontiguousarray(grade, dtype=float)):
         grade = None
-    if wind is not None and not np.count_nonzero(wind):
+    if wind is not None and all_zero(np.ascontiguousarray(wind, dtype=float)):
         wind = None
     if grade is None and wind is None:
         return _ZERO, _ONE, _ZERO, 0

@@ -9,6 +9,10 @@
   largest entry. The kernel is compiled with reassociation allowed (any order of the sum is
   such a bound), so the pass is vectorised.
 
+- :func:`all_zero`: whether a drive's channel (grade, wind) is 0 throughout, so that the loop
+  takes it as a constant: numpy's ``count_nonzero`` of a float array costs about 0.7 ns an
+  entry (an early exit on the first nonzero entry, about as much), this vectorised sum less.
+
 - :func:`flag_spans`: the spans of consecutive rows a run flagged (a BMS limit), for its
   warnings.
 
@@ -51,6 +55,21 @@ def magnitude(out, rows, n):
 def magnitude_numpy(out, rows, n):
     """:func:`magnitude` with NumPy (a plain-Python process: no loop over the entries)."""
     return float(np.abs(out[rows, :n]).sum()) if len(rows) else 0.0
+
+
+def all_zero(x):
+    """True when every entry of ``x`` is 0 (a NaN is not: ``not np.count_nonzero(x)``): the
+    sum of the magnitudes is 0 exactly then (NaN or inf when one is; a subnormal counts),
+    a sum compiled with reassociation (vectorised), as :func:`magnitude`."""
+    total = 0.0
+    for j in range(x.size):
+        total += abs(x[j])
+    return total == 0.0
+
+
+def all_zero_numpy(x):
+    """:func:`all_zero` with NumPy."""
+    return not np.count_nonzero(x)
 
 
 def flag_spans(codes, code, limit, starts, ends):

@@ -47,6 +47,7 @@ REGISTRY: dict[str, tuple[str, str, bool]] = {
     "motion": ("evtherm.engine.arrays", "motion_rows", False),
     "magnitude": ("evtherm.engine.arrays", "magnitude", False),
     "flag_spans": ("evtherm.engine.arrays", "flag_spans", False),
+    "all_zero": ("evtherm.engine.arrays", "all_zero", False),
 }
 #: Kernels whose plain version is another function of their module (a NumPy one: a Python
 #: loop over every entry would cost more than it saves).
@@ -54,9 +55,10 @@ PLAIN: dict[str, str] = {
     "motion": "motion_rows_numpy",
     "magnitude": "magnitude_numpy",
     "flag_spans": "flag_spans_numpy",
+    "all_zero": "all_zero_numpy",
 }
 #: fastmath flags of a kernel (none for the physics: its arithmetic is IEEE, bit for bit).
-FASTMATH: dict[str, set[str]] = {"magnitude": {"reassoc"}}
+FASTMATH: dict[str, set[str]] = {"magnitude": {"reassoc"}, "all_zero": {"reassoc"}}
 #: The functions of a kernel module that its kernels call (compiled with them, not inlined).
 HELPERS: dict[str, tuple[str, ...]] = {
     "evtherm.engine.loop": ("run_core", "run", "batch_run"),
@@ -83,6 +85,7 @@ PURPOSE = {
     "motion": "simulation",
     "magnitude": "simulation",
     "flag_spans": "simulation",
+    "all_zero": "simulation",
 }
 #: A first call longer than this [s] prints one line on a terminal.
 NOTICE_AFTER_S = 1.0
