@@ -266,10 +266,22 @@ def simulate(
     out = np.empty((L.N_OUTPUTS, n))
     summary_vector = np.empty(L.N_SUMMARY)
     constants = np.empty(L.N_CONSTANTS)
-    run_kernel = engine_compile.kernel("run_core", jit, steps=n, version=plan.version)
-    rows, status, infeasible_row, floor_row = run_kernel(
-        *inputs, out, _WRITE_ROWS, summary_vector, constants
-    )
+    if compiled and not (
+        g_stride or extra_stride or heat_stride or aux_stride or ambient_stride
+        or pressure_stride or use_measured or btms_stride
+    ):  # fmt: skip
+        # a drive without channels: the same loop in half the arguments (engine.loop.run_plain)
+        rows, status, infeasible_row, floor_row = engine_compile.kernel(
+            "run_plain", True, steps=n, version=plan.version
+        )(
+            time_s, speed, plan.motion, aux_current, ambient, plan.ocv, scalars, plan.vehicle,
+            inputs[25], soc0, integrator_code, on_infeasible_code, inputs[29], out, _WRITE_ROWS,
+            summary_vector, constants,
+        )  # fmt: skip
+    else:
+        rows, status, infeasible_row, floor_row = engine_compile.kernel(
+            "run_core", jit, steps=n, version=plan.version
+        )(*inputs, out, _WRITE_ROWS, summary_vector, constants)
     if rows == 0:
         raise InfeasibleError(
             f"{cycle.name}: the power demand at the first sample (t = {time_s[0]:.6g} s) exceeds "
@@ -308,7 +320,7 @@ def simulate(
             # the summary of the rows kept, not of the run past its failure: the same kernel
             # on the first `kept` samples gives those rows and their accumulators
             summary_vector = np.empty(L.N_SUMMARY)
-            run_kernel(
+            engine_compile.kernel("run_core", jit, steps=kept, version=plan.version)(
                 *_cut_inputs(inputs, kept, compiled), np.empty((L.N_OUTPUTS, kept)),
                 _WRITE_ROWS, summary_vector, constants,
             )  # fmt: skip

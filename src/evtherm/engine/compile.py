@@ -34,6 +34,8 @@ REGISTRY: dict[str, tuple[str, str, bool]] = {
     "run": ("evtherm.engine.loop", "run", False),
     # simulate()'s: the loop with the rows' motion and the outputs' magnitude in it
     "run_core": ("evtherm.engine.loop", "run_core", False),
+    # ... and on a drive without channels, in fewer arguments
+    "run_plain": ("evtherm.engine.loop", "run_plain", False),
     "runs": ("evtherm.engine.loop", "runs_kernel", True),
     # the lock-step batch: one kernel per version of the step, see lanes_kernel() below
     "lanes": ("evtherm.engine.lanes", "lanes_version", True),
@@ -61,7 +63,7 @@ PLAIN: dict[str, str] = {
 FASTMATH: dict[str, set[str]] = {"magnitude": {"reassoc"}, "all_zero": {"reassoc"}}
 #: The functions of a kernel module that its kernels call (compiled with them, not inlined).
 HELPERS: dict[str, tuple[str, ...]] = {
-    "evtherm.engine.loop": ("run_core", "run", "batch_run"),
+    "evtherm.engine.loop": ("run_core", "run", "run_plain", "batch_run"),
     "evtherm.engine.lanes": (
         "lanes_step",
         "load_segment",
@@ -77,6 +79,7 @@ HELPERS: dict[str, tuple[str, ...]] = {
 PURPOSE = {
     "run": "simulation",
     "run_core": "simulation",
+    "run_plain": "simulation",
     "runs": "batch (per run)",
     "lanes": "batch",
     "online": "online step",
@@ -105,6 +108,7 @@ _state: dict[str, Any] = {}
 ON_LISTS: dict[str, tuple[str, ...]] = {
     "run": ("out", "summary", "c"),
     "run_core": ("out", "summary", "c"),
+    "run_plain": ("out", "summary", "c"),
 }
 #: With ``jit="auto"`` (the default of :func:`evtherm.simulate` and
 #: :func:`evtherm.simulate_batch`), a process that has not loaded numba runs its first steps as
@@ -168,7 +172,7 @@ def resolve_jit(jit: bool | str, steps: int) -> bool:
 
 
 #: The kernels with versions of the one run (:data:`evtherm.engine.loop.VERSION_GENERAL`...).
-RUN_VERSIONED = ("run", "run_core", "runs", "batch_run")
+RUN_VERSIONED = ("run", "run_core", "run_plain", "runs", "batch_run")
 #: The version with every part decided at run time (the plain-Python module's).
 FULL_VERSION = (True, True, True)
 

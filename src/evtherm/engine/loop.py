@@ -220,6 +220,24 @@ def run(
     )  # fmt: skip
 
 
+def run_plain(
+    time_s, speed_mps, motion, aux_current_A, ambient_C, ocv_table_V, scalars, vehicle, t0_C,
+    soc0_pct, integrator, on_infeasible, stop_at_floor, out, write_rows, summary, c,
+):  # fmt: skip
+    """:func:`run_core` on a drive without channels (no grade, wind, extra power or heat, a
+    constant ambient and auxiliary current, the run's own air pressure, the BTMS enabled, the
+    current from the speed): :func:`evtherm.simulate`'s common case, in half the arguments
+    (the call's cost is about 45 ns an argument)."""
+    zero = np.zeros(1)
+    one = np.ones(1)
+    return run_core(
+        time_s, speed_mps, zero, motion, zero, one, zero, 0, zero, 0, zero, 0, aux_current_A,
+        0, ambient_C, 0, np.full(1, math.nan), 0, zero, False, one, 0, ocv_table_V, scalars,
+        vehicle, t0_C, soc0_pct, integrator, on_infeasible, stop_at_floor, out, write_rows,
+        summary, c,
+    )  # fmt: skip
+
+
 #: ``motion`` of :func:`run_core`: ``speed_mps`` and ``accel_mps2`` are the rows' speed and
 #: acceleration (a batch computes them beforehand), or the drive's sample speeds, the rows'
 #: computed in the loop (:func:`.step.motion_row`) in the paper's or the interval's convention
