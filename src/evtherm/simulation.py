@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import operator
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -191,9 +192,9 @@ def simulate(
     if drive_from == "current" and cycle.current_A is None:
         raise InputError(f"{cycle.name}: drive_from='current' needs a measured current channel")
 
-    n = len(cycle)
     time_s = np.ascontiguousarray(cycle.time_s, dtype=float)
     speed = np.ascontiguousarray(cycle.speed_mps, dtype=float)
+    n = time_s.size
     # a constant ambient is one value (stride 0), a drive's channel one per sample
     if ambient_C is not None:
         _check_temperature("ambient_C", ambient_C)
@@ -216,7 +217,7 @@ def simulate(
         raise InputError(f"soc0_pct = {soc0_pct!r}: expected a value in [0, 100]")
 
     # the rows' speed and acceleration (the parameter set's convention) are the loop's own
-    compiled = _compiled(jit)
+    compiled = jit is True or (jit == "auto" and engine_compile.prefer_compiled(0))
     if cycle.grade is None and cycle.wind_mps is None:
         sin_g, cos_g, wind_arr, g_stride = _ZERO, _ONE, _ZERO, 0
     else:
@@ -264,8 +265,9 @@ def simulate(
         True if stop_at_floor is None else bool(stop_at_floor),
     )  # fmt: skip
     out = np.empty((L.N_OUTPUTS, n))
-    summary_vector = np.empty(L.N_SUMMARY)
-    constants = np.empty(L.N_CONSTANTS)
+    # the summary vector and the run constants: this thread's scratch (read before return)
+    scratch = _SCRATCH.__dict__.get("vectors") or _scratch()
+    summary_vector, constants = scratch
     if compiled and not (
         g_stride or extra_stride or heat_stride or aux_stride or ambient_stride
         or pressure_stride or use_measured or btms_stride
@@ -298,7 +300,7 @@ def simulate(
     parts = plan.parts
     build = _ColumnBuilder(
         out, time_s, speed, ambient, params, parts, heat_stride != 0,
-        constants[L.K_AIR_DENSITY], plan.interval, compiled,
+        float(constants[L.K_AIR_DENSITY]), plan.interval, compiled,
     )  # fmt: skip
     written = plan.written_heat if heat_stride else plan.written
     if _sound(out, written, ambient, summary_vector, params, compiled):
@@ -552,22 +554,28 @@ def _sound(out: np.ndarray, written, ambient: np.ndarray, sv, params: Params, ji
     output finite, the temperatures physical, and the magnitudes such that the derived columns
     (power, heat terms: products of two or three of them) are finite too. One compiled pass
     over the rows the loop wrote (``written``; the others hold finite constants) sums their
-    magnitudes (:func:`evtherm.engine.checks.magnitude`: NaN or inf when one is, and at least
+    magnitudes (:func:`evtherm.engine.arrays.magnitude`: NaN or inf when one is, and at least
     the largest); False sends the run through the guard itself, which finds the first bad
-    row."""
+    row. ``jit``: as :func:`simulate`'s (a bool: the compiled pass or NumPy's). The tests in
+    the order of their cost (they are all made unless one fails)."""
     rows = out.shape[1]
     if rows == 0:
         return True
-    total = engine_compile.kernel("magnitude", _compiled(jit))(out, written, rows)
     return (
-        total < _SAFE_MAGNITUDE  # False for NaN
+        _ABSOLUTE_ZERO_C <= sv[S_TEMP_MIN]
+        and sv[S_TEMP_MAX] <= _MAX_TEMPERATURE_C
         and _parameter_scale(params) < _SAFE_MAGNITUDE
         # a drive's ambient channel (a constant one is checked where it is set)
         and (ambient.size == 1 or abs(float(ambient.max())) < _SAFE_MAGNITUDE)
         and (ambient.size == 1 or abs(float(ambient.min())) < _SAFE_MAGNITUDE)
-        and guards.ABSOLUTE_ZERO_C <= sv[L.S_TEMP_MIN]
-        and sv[L.S_TEMP_MAX] <= guards.MAX_TEMPERATURE_C
+        and engine_compile.kernel("magnitude", _compiled(jit))(out, written, rows)
+        < _SAFE_MAGNITUDE  # False for NaN
     )
+
+
+_ABSOLUTE_ZERO_C = guards.ABSOLUTE_ZERO_C
+_MAX_TEMPERATURE_C = guards.MAX_TEMPERATURE_C
+S_TEMP_MIN, S_TEMP_MAX = L.S_TEMP_MIN, L.S_TEMP_MAX
 
 
 def _compiled(jit) -> bool:
@@ -852,6 +860,17 @@ def _range(sv, floor: float, duration: float, distance: float, status: str = "")
         float(duration * scale),
         "extrapolated from the drive's consumption",
     )
+
+
+#: Each thread's summary vector and run-constants vector for the loop (read into Python
+#: objects before simulate() returns: two allocations less a run).
+_SCRATCH = threading.local()
+
+
+def _scratch() -> tuple[np.ndarray, np.ndarray]:
+    vectors = (np.empty(L.N_SUMMARY), np.empty(L.N_CONSTANTS))
+    _SCRATCH.vectors = vectors
+    return vectors
 
 
 _ZERO = np.zeros(1)
