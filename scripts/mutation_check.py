@@ -76,6 +76,8 @@ POWERTRAIN = "src/evtherm/powertrain.py"
 BATTERY = "src/evtherm/battery.py"
 IDENT = "src/evtherm/identify/thermal.py"
 CABIN = "src/evtherm/cabin.py"
+BATCH = "src/evtherm/batch.py"
+GUARDS = "src/evtherm/guards.py"
 
 #: The tests each group runs (the reference tests first: they are the fast killers).
 GROUP_TESTS = {
@@ -115,6 +117,10 @@ GROUP_TESTS = {
     # the lanes' shortcuts (session 6): the bounds against the limits, the lanes against
     # simulate() with limits in one lane of a block and a changing ambient
     "shortcuts": ["tests/test_step_shortcuts.py", "tests/test_batch_lanes.py"],
+    # the public batch's Python around its kernels (session 7): the kept rows of pack_params,
+    # its tables, the summary's guard on the columns
+    "packing": ["tests/test_responses_run.py", "tests/test_online.py", "tests/test_batch.py",
+                "tests/test_reliability.py"],
 }  # fmt: skip
 
 MUTANTS = [
@@ -804,6 +810,26 @@ MUTANTS = [
       "    resistive = c[K_R_BATT] != 0.0\n",
       "    resistive = c[K_R_BATT] == 0.0\n",
       "the one-run loop skips the current's root for a pack with a resistance"),
+    m("P01", "packing", BATCH,
+      "        bounds[:, 0], bounds[:, 1] = 0, first.size\n",
+      "        bounds[:, 0], bounds[:, 1] = 0, first.size - 1\n",
+      "pack_params: one shared table read one point short"),
+    m("P02", "packing", BATCH,
+      "            bounds[i] = start, start + table.size\n",
+      "            bounds[i] = 0, table.size\n",
+      "pack_params: every set of a batch with several tables reads the first"),
+    m("P03", "packing", BATCH,
+      "        matrix[:, s + v + _ROW_INITIAL].copy(),\n",
+      "        matrix[:, s + v + _ROW_AMBIENT].copy(),\n",
+      "pack_params: the sets' initial temperature taken from their ambient column"),
+    m("P04", "packing", GUARDS,
+      "            out_of_range |= (soc < -1e-9) | (soc > 100.0 + 1e-9)\n",
+      "            out_of_range |= soc < -1e-9\n",
+      "finish_batch: an SOC above 100 not marked soc_out_of_range"),
+    m("P05", "packing", GUARDS,
+      "                bad |= ~np.isfinite(columns[col])\n",
+      "                pass\n",
+      "finish_batch: a non-finite summary value not a numerical_failure"),
 ]  # fmt: skip
 
 

@@ -326,6 +326,22 @@ def test_3_a_blown_up_batch_run_is_flagged():
     assert np.isfinite(arrays["temperature_C"]).all()
 
 
+@pytest.mark.parametrize("column", ["charge_Ah", "current_rms_A", "voltage_min_V"])
+@pytest.mark.parametrize("value", [math.nan, math.inf])
+def test_3_the_batch_guard_fails_a_run_with_any_summary_value_not_finite(column, value):
+    # the guard itself on hand-made columns: three sound runs, one value of run 1 broken
+    from evtherm.guards import BATCH_FINITE, finish_batch
+
+    columns = {name: np.full(3, 20.0) for name in BATCH_FINITE}
+    columns["soc_initial_pct"] = np.array([90.0, 90.0, 100.0])
+    columns["soc_final_pct"] = np.array([80.0, 80.0, 100.5])
+    columns["status"] = np.array(["complete"] * 3, dtype=object)
+    columns[column][1] = value
+    finish_batch(columns)
+    assert columns["status"].tolist() == ["complete", "numerical_failure", "complete"]
+    assert columns["soc_out_of_range"].tolist() == [False, False, True]
+
+
 def test_3_check_is_not_consistent_for_an_unstable_euler_step():
     report = check_params(load_params().with_values({"thermal.heat_capacity_J_K": 1.0}))
     assert not report.consistent
@@ -349,6 +365,21 @@ def test_4_soc_above_100_is_a_named_warning():
     result = simulate(cyc, paper_leaf(), soc0_pct=99.9)  # no charge limit: SOC can pass 100
     assert result.timeseries["soc_pct"].max() > 100.0
     assert any(w.startswith("soc_above_100:") for w in result.warnings)
+
+
+def test_4_a_batch_marks_the_run_whose_soc_passes_100():
+    # the same downhill at full, next to a level drive whose SOC stays inside [0, 100]: the
+    # batch's soc_out_of_range holds the SOC's own bounds (its initial and final value)
+    n = 600
+    downhill = Cycle(np.arange(n, dtype=float), np.full(n, 20.0), grade=np.full(n, -0.08),
+                     name="downhill")  # fmt: skip
+    level = Cycle(np.arange(n, dtype=float), np.full(n, 20.0), name="level")
+    res = simulate_batch([downhill, level], paper_leaf(), soc0_pct=99.9)
+    final = res.summary["soc_final_pct"].to_numpy()
+    assert final[0] > 100.0 and 0.0 < final[1] < 99.9  # the premise, from the kernel's rows
+    assert res.summary["soc_out_of_range"].tolist() == [True, False]
+    assert list(res.summary.columns)[-1] == "soc_out_of_range"
+    assert res.summary["status"].tolist() == ["complete", "complete"]
 
 
 @pytest.mark.parametrize("ambient", [-300.0, 5000.0])

@@ -161,29 +161,66 @@ def pack_params(params_list: Sequence[Params | str]) -> PackedParams:
         plist.append(p)
     if not plist:
         raise InputError("simulate_batch: expected at least one parameter set")
+    # one kept row per set (_batch_row): its vectors and per-set values side by side, so that
+    # the N sets become the packed arrays in one np.array and a few column slices
+    entries = [p.__dict__.get("_batch_row") or _batch_row(p) for p in plist]
+    matrix = np.array([row for row, _ in entries])
     # each table once: sets that share their battery group share its table (ocv_table)
-    tables, first_of, bounds = [], {}, np.empty((len(plist), 2), dtype=np.int64)
-    end = 0
-    for i, p in enumerate(plist):
-        table = ocv_table(p)
-        start = first_of.get(id(table))
-        if start is None:
-            start = first_of[id(table)] = end
-            tables.append(table)
-            end += table.size
-        bounds[i] = start, start + table.size
+    first = entries[0][1]
+    if all(table is first for _, table in entries):
+        tables = [first]
+        bounds = np.empty((len(plist), 2), dtype=np.int64)
+        bounds[:, 0], bounds[:, 1] = 0, first.size
+    else:
+        tables, first_of = [], {}
+        bounds = np.empty((len(plist), 2), dtype=np.int64)
+        end = 0
+        for i, (_, table) in enumerate(entries):
+            start = first_of.get(id(table))
+            if start is None:
+                start = first_of[id(table)] = end
+                tables.append(table)
+                end += table.size
+            bounds[i] = start, start + table.size
+    s, v = core.N_SCALARS, core.N_VEHICLE
     return PackedParams(
         plist,
-        # the sets' kept vectors, read only (copy=False): the 2-D arrays are the copies
-        np.array([pack_scalars(p, copy=False) for p in plist]),
-        np.array([vehicle_vector(p, copy=False) for p in plist]),
+        np.ascontiguousarray(matrix[:, :s]),
+        np.ascontiguousarray(matrix[:, s : s + v]),
         bounds,
         np.ascontiguousarray(np.concatenate(tables), dtype=float),
-        np.array([p.thermal.ambient_C for p in plist], dtype=float),
-        np.array([math.nan if p.thermal.initial_C is None else p.thermal.initial_C for p in plist]),
-        np.array([p.battery.soc_initial_pct for p in plist], dtype=float),
-        np.array([bool(p.vehicle.interval_speed) for p in plist]),
+        matrix[:, s + v + _ROW_AMBIENT].copy(),
+        matrix[:, s + v + _ROW_INITIAL].copy(),
+        matrix[:, s + v + _ROW_SOC].copy(),
+        matrix[:, s + v + _ROW_INTERVAL] != 0.0,
     )
+
+
+#: The per-set values after the two vectors in a set's :func:`_batch_row`.
+_ROW_AMBIENT, _ROW_INITIAL, _ROW_SOC, _ROW_INTERVAL = range(4)
+
+
+def _batch_row(p: Params) -> tuple[np.ndarray, np.ndarray]:
+    """``(row, table)`` of a parameter set for :func:`pack_params`, computed once and kept on
+    it (a set is immutable): its ``P_*`` and ``V_*`` vectors, then ``thermal.ambient_C``,
+    ``thermal.initial_C`` (NaN when None), ``battery.soc_initial_pct`` and
+    ``vehicle.interval_speed`` (0/1); ``table`` is its :func:`ocv_table`."""
+    initial = p.thermal.initial_C
+    row = np.concatenate(
+        [
+            pack_scalars(p, copy=False),
+            vehicle_vector(p, copy=False),
+            [
+                float(p.thermal.ambient_C),
+                math.nan if initial is None else float(initial),
+                float(p.battery.soc_initial_pct),
+                1.0 if p.vehicle.interval_speed else 0.0,
+            ],
+        ]
+    )
+    entry = (row, ocv_table(p))
+    object.__setattr__(p, "_batch_row", entry)
+    return entry
 
 
 @dataclass
@@ -456,6 +493,7 @@ def _summary_frame(
         "t0_C": run_t0,
         "ambient_C": run_ambient,
     }
+    guards.finish_batch(columns)
     return pd.DataFrame(columns, index=index)
 
 
@@ -729,7 +767,8 @@ def _run(
         raise InputError(f"layout {layout!r}: expected 'auto', 'lanes', 'runs' or 'loop'")
     names = [c.name for c in drives.cycles]
     drive_labels = names if len(set(names)) == len(names) else list(range(n_d))
-    plabels = list(range(n_p)) if param_labels is None else list(param_labels)
+    # the default labels as a RangeIndex: the same index, without factorising N integers
+    plabels = pd.RangeIndex(n_p) if param_labels is None else list(param_labels)
     index = pd.MultiIndex.from_product([plabels, drive_labels], names=[param_level, "drive"])
     frame = _summary_frame(
         raw,
@@ -741,7 +780,6 @@ def _run(
         np.where(np.isfinite(run_ambient), run_ambient, np.nan),
         index,
     )
-    guards.finish_batch(frame)
     rows = raw[:, core.S_ROWS].astype(np.int64)
     histories = None
     if full:

@@ -328,24 +328,29 @@ BATCH_FINITE = (
 )  # fmt: skip
 
 
-def finish_batch(frame) -> None:
-    """The guard on a batch summary (a DataFrame, changed in place): a run with a value that
-    is not finite or a temperature outside [-273.15, MAX_TEMPERATURE_C] gets the status
-    ``numerical_failure``; ``soc_out_of_range`` marks an initial or final SOC outside [0, 100]."""
-    present = [c for c in BATCH_FINITE if c in frame.columns]
-    values = frame[present].to_numpy(dtype=float)
+def finish_batch(columns: dict) -> None:
+    """The guard on a batch summary, its columns by name (NumPy arrays, changed in place
+    before the DataFrame is built): a run with a value that is not finite or a temperature
+    outside [-273.15, MAX_TEMPERATURE_C] gets the status ``numerical_failure``;
+    ``soc_out_of_range`` (added last) marks an initial or final SOC outside [0, 100]."""
+    bad = np.zeros(len(columns["status"]), dtype=bool)
     with np.errstate(invalid="ignore"):
-        bad = ~np.isfinite(values).all(axis=1)
+        for col in BATCH_FINITE:
+            if col in columns:
+                bad |= ~np.isfinite(columns[col])
         for col in ("temperature_max_C", "temperature_min_C"):
-            if col in frame.columns:
-                t = frame[col].to_numpy(dtype=float)
+            if col in columns:
+                t = columns[col]
                 bad |= (t < ABSOLUTE_ZERO_C) | (t > MAX_TEMPERATURE_C)
-        soc = frame[["soc_initial_pct", "soc_final_pct"]].to_numpy(dtype=float)
-        frame["soc_out_of_range"] = ((soc < -1e-9) | (soc > 100.0 + 1e-9)).any(axis=1)
+        out_of_range = np.zeros_like(bad)
+        for col in ("soc_initial_pct", "soc_final_pct"):
+            soc = columns[col]
+            out_of_range |= (soc < -1e-9) | (soc > 100.0 + 1e-9)
+    columns["soc_out_of_range"] = out_of_range
     if bad.any():
-        status = frame["status"].to_numpy(dtype=object).copy()
+        status = np.array(columns["status"], dtype=object)
         status[bad] = NUMERICAL_FAILURE
-        frame["status"] = status
+        columns["status"] = status
 
 
 def finish_arrays(result: dict) -> None:
