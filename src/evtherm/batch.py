@@ -433,16 +433,13 @@ def _summary_frame(
             t_prev + frac * (t_b - t_prev) - t_first,
             np.where(net, duration * scale, np.nan),
         )
-        basis = np.where(
-            reached,
-            "reached",
-            np.where(net, "extrapolated from the drive's consumption", "no net discharge"),
-        )
+        # the labels as codes into _BASIS_NAMES (strings made once per name: _labels)
+        basis = np.where(reached, 0, np.where(net, 1, 2))
         # the BMS cut-off ended the drive before the SOC floor (see simulation._range)
         cut = (s[:, core.S_STATUS] == core.STATUS_VOLTAGE_CUTOFF) & (soc0 > floor)
         range_km = np.where(cut, distance, range_km)
         tte = np.where(cut, duration, tte)
-        basis = np.where(cut, "voltage_cutoff", basis)
+        basis = np.where(cut, 3, basis)
         average_speed = np.where(duration > 0, distance / duration * 3600.0, 0.0)
         rms = np.sqrt(s[:, core.S_CURRENT_SQ_SUM] / rows)
     infeasible_row = s[:, core.S_INFEASIBLE_ROW].astype(np.int64)
@@ -466,10 +463,8 @@ def _summary_frame(
         "temperature_min_C": t_min,
         "range_km": range_km,
         "time_to_empty_s": tte,
-        "range_basis": basis,
-        "status": np.array([STATUS_NAMES[k] for k in range(len(STATUS_NAMES))], dtype=object)[
-            status
-        ],
+        "range_basis": _labels(_BASIS_NAMES, basis),
+        "status": _labels([STATUS_NAMES[k] for k in range(len(STATUS_NAMES))], status),
         "soc_floor_pct": floor,
         "average_speed_kmh": average_speed,
         "current_max_A": s[:, core.S_CURRENT_MAX],
@@ -488,13 +483,29 @@ def _summary_frame(
         "voltage_max_V": s[:, core.S_VOLTAGE_MAX],
         "temperature_out_of_range": (t_min < PHYSICAL_TEMPERATURE_C[0])
         | (t_max > PHYSICAL_TEMPERATURE_C[1]),
-        "preset": np.array([p.name for p in packed.params], dtype=object)[run_param],
-        "cycle": np.array([c.name for c in drives.cycles], dtype=object)[run_drive],
+        "preset": _labels([p.name for p in packed.params], run_param),
+        "cycle": _labels([c.name for c in drives.cycles], run_drive),
         "t0_C": run_t0,
         "ambient_C": run_ambient,
     }
     guards.finish_batch(columns)
     return pd.DataFrame(columns, index=index)
+
+
+#: ``range_basis`` of a batch run, by the code ``_summary_frame`` computes (the values of
+#: :func:`evtherm.simulation` summary's ``range_basis``).
+_BASIS_NAMES = (
+    "reached", "extrapolated from the drive's consumption", "no net discharge", "voltage_cutoff"
+)  # fmt: skip
+
+
+def _labels(names, codes: np.ndarray):
+    """``names[codes]`` as a column of strings: each name made into pandas' string type once,
+    then taken by code (the column pandas makes of an object array of the strings, without
+    converting one Python string per run)."""
+    import pandas as pd
+
+    return pd.Index(list(names))[codes].array
 
 
 # --------------------------------------------------------------------------------------------
