@@ -483,8 +483,8 @@ def _summary_frame(
         "voltage_max_V": s[:, core.S_VOLTAGE_MAX],
         "temperature_out_of_range": (t_min < PHYSICAL_TEMPERATURE_C[0])
         | (t_max > PHYSICAL_TEMPERATURE_C[1]),
-        "preset": _labels([p.name for p in packed.params], run_param),
-        "cycle": _labels([c.name for c in drives.cycles], run_drive),
+        "preset": np.array([p.name for p in packed.params], dtype=object)[run_param],
+        "cycle": np.array([c.name for c in drives.cycles], dtype=object)[run_drive],
         "t0_C": run_t0,
         "ambient_C": run_ambient,
     }
