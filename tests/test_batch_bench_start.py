@@ -20,7 +20,7 @@ import pytest
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 SCRIPTS = [
     "bench_fastsim.py", "bench_pybamm.py", "bench_batch.py", "bench_import.py", "bench_sweep.py",
-    "fastsim_consumption.py",
+    "fastsim_consumption.py", "bench_public_batch.py",
 ]  # fmt: skip
 
 
