@@ -89,8 +89,8 @@ def main() -> int:
         def public(s=sets, a=ambient, o=outputs):
             return simulate_batch(drives, s, ambient_C=a, outputs=o, threads=2)
 
-        def internal(p=packed, a=ambient, o=outputs):
-            return _run(p, packed_drives, ambient_C=a, outputs=o, threads=2)
+        def internal(p=packed, d=packed_drives, a=ambient, o=outputs):
+            return _run(p, d, ambient_C=a, outputs=o, threads=2)
 
         public()  # compile or load the kernels
         internal()
