@@ -111,6 +111,10 @@ GROUP_TESTS = {
     # the interval rows (vehicle.step_motion, the online stepper's own interval row)
     "motion": ["tests/test_interval_speed.py", "tests/test_reference_model.py",
                "tests/test_reference_laws.py", "tests/test_online.py"],
+    # simulate()'s one-run path (session 7): the loop's own motion rows, its lean entry, the
+    # channels' masks, the zero test of a grade, the guard cut's rerun, the thread's scratch
+    "simpath": ["tests/test_simulate_path.py", "tests/test_output_check.py",
+                "tests/test_btms.py"],
     # simulate()'s work around the loop (session 5): the constant rows, the one check, the
     # passes, the warnings from the loop's sums, the kept vectors
     "outputs": ["tests/test_output_check.py", "tests/test_reliability.py"],
@@ -706,28 +710,30 @@ MUTANTS = [
       "        np.add(v[:-1], v[1:], out=speed[:-1])\n"
       "        np.multiply(speed[:-1], 0.5, out=speed[:-1])\n",
       "        speed[:-1] = v[:-1]\n", "interval row at the left sample's speed, not the mean",
-      (ARRAYS, "            speed_row[j] = 0.5 * (speed_mps[j] + speed_mps[j + 1])\n",
-       "            speed_row[j] = speed_mps[j]\n")),
+      (STEP, "                0.5 * (speed_mps[j] + speed_mps[j + 1]),\n",
+       "                speed_mps[j],\n")),
     m("S02", "motion", VEHICLE,
       "        np.add(v[:-1], v[1:], out=speed[:-1])\n"
       "        np.multiply(speed[:-1], 0.5, out=speed[:-1])\n",
       "        speed[:-1] = v[1:]\n", "interval row at the right sample's speed",
-      (ARRAYS, "            speed_row[j] = 0.5 * (speed_mps[j] + speed_mps[j + 1])\n",
-       "            speed_row[j] = speed_mps[j + 1]\n")),
+      (STEP, "                0.5 * (speed_mps[j] + speed_mps[j + 1]),\n",
+       "                speed_mps[j + 1],\n")),
     m("S03", "motion", VEHICLE,
       "        np.subtract(v[1:], v[:-1], out=accel[:-1])\n"
       "        np.divide(accel[:-1], t[1:] - t[:-1], out=accel[:-1])\n"
       "        accel[-1] = 0.0\n",
       "        accel[1:] = np.diff(v) / np.diff(t)\n        accel[0] = 0.0\n",
       "interval row with the previous interval's acceleration",
-      (ARRAYS,
-       "            accel[j] = (speed_mps[j + 1] - speed_mps[j]) / (time_s[j + 1] - time_s[j])\n"
-       "        speed_row[n - 1] = speed_mps[n - 1]\n        accel[n - 1] = 0.0\n",
-       "            accel[j + 1] = (speed_mps[j + 1] - speed_mps[j]) / (time_s[j + 1] - time_s[j])\n"
-       "        speed_row[n - 1] = speed_mps[n - 1]\n        accel[0] = 0.0\n")),
+      (STEP,
+       "                (speed_mps[j + 1] - speed_mps[j]) / (time_s[j + 1] - time_s[j]),\n"
+       "            )\n        return speed_mps[j], 0.0\n",
+       "                (speed_mps[j] - speed_mps[j - 1]) / (time_s[j] - time_s[j - 1])\n"
+       "                if j > 0 else 0.0,\n"
+       "            )\n"
+       "        return speed_mps[j], (speed_mps[j] - speed_mps[j - 1]) / (time_s[j] - time_s[j - 1])\n")),
     m("S04", "motion", VEHICLE, "        speed[-1] = v[-1]\n", "        speed[-1] = 0.0\n",
       "the last row (held over nothing) at speed 0, not V_n",
-      (ARRAYS, "        speed_row[n - 1] = speed_mps[n - 1]\n", "        speed_row[n - 1] = 0.0\n")),
+      (STEP, "            )\n        return speed_mps[j], 0.0\n", "            )\n        return 0.0, 0.0\n")),
     m("S05", "motion", VEHICLE, "    if not interval:\n        return v, acceleration_backward(t, v)\n",
       "    if True:\n        return v, acceleration_backward(t, v)\n",
       "vehicle.interval_speed ignored (always the paper's rows)"),
@@ -777,6 +783,36 @@ MUTANTS = [
     m("F06", "outputs", ARRAYS, "                if count < limit:\n                    starts[count] = j\n",
       "                if count < limit:\n                    starts[count] = j + 1\n",
       "a span of flagged rows starts a row late"),
+    m("Q01", "simpath", LOOP,
+      "            speed, accel = motion_row(time_s, speed_mps, j, n, motion == MOTION_INTERVAL)\n",
+      "            speed, accel = motion_row(time_s, speed_mps, j, n, motion == MOTION_PAPER)\n",
+      "the loop's own motion rows in the other convention"),
+    m("Q02", "simpath", LOOP,
+      "        time_s, speed_mps, zero, motion, zero, one, zero, 0, zero, 0, zero, 0, aux_current_A,\n",
+      "        time_s, speed_mps, zero, motion, zero, zero, zero, 0, zero, 0, zero, 0, aux_current_A,\n",
+      "run_plain: the flat road's cosine 0 instead of 1"),
+    m("Q03", "simpath", LOOP,
+      "        if stride != 0 and stride != 1:\n",
+      "        if stride < 0:\n",
+      "a channel stride of 2 read through the mask"),
+    m("Q04", "simpath", ARRAYS, "    return total == 0.0\n", "    return total < 1e-300\n",
+      "all_zero: a subnormal grade taken for a flat road"),
+    m("Q05", "simpath", SIM,
+      "    rows = (time_s, speed_row, accel, MOTION_ROWS, *inputs[4:])\n",
+      "    rows = inputs\n",
+      "the guard cut's rerun on the cut sample speeds (the interval's last kept row wrong)",
+      (SIM, "        True, True, True, False, g_stride,", "        True, True, False, False, g_stride,")),
+    m("Q06", "simpath", SIM,
+      '        if parts["responsive"] or summary_vector[L.S_SOC_MAX] > 100.0:\n',
+      '        if parts["responsive"]:\n',
+      "the SOC > 100 % warning skipped without the responses"),
+    m("Q07", "simpath", SIM, "_SCRATCH = threading.local()\n",
+      "_SCRATCH = type('Shared', (), {})()\n",
+      "one scratch vector pair for every thread"),
+    m("Q08", "simpath", LOOP,
+      "            if general:\n                btms_energy_J += prev_btms_elec * step_s\n",
+      "            if cabin:\n                btms_energy_J += prev_btms_elec * step_s\n",
+      "the BTMS energy summed only with the cabin on"),
     m("K05", "versions", LOOP,
       "            if every or responsive:\n",
       "            if every:\n",
