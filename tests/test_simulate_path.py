@@ -28,13 +28,14 @@ def _drive(n: int, seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
     return t, v
 
 
-def _core_args(params, t, v, motion, accel, *, ambient=None, aux=None):
-    """run_core's arguments for a drive without channels (the parameter set's vectors)."""
+def _core_args(params, t, v, accel, *, ambient=None, aux=None):
+    """engine.loop.run's arguments up to the outputs for a drive without channels (the
+    parameter set's vectors)."""
     zero, one = np.zeros(1), np.ones(1)
     ambient = np.array([params.thermal.ambient_C]) if ambient is None else ambient
     aux = np.array([params.powertrain.aux_current_A]) if aux is None else aux
     return (
-        t, v, accel, motion, zero, one, zero, 0, zero, 0, zero, 0, aux, 0, ambient, 0,
+        t, v, accel, zero, one, zero, 0, zero, 0, zero, 0, aux, 0, ambient, 0,
         np.full(1, math.nan), 0, zero, False, one, 0, L.ocv_table(params),
         L.pack_scalars(params), L.pack_vehicle(params), 21.0, 90.0, L.INTEGRATOR_EXACT,
         L.ON_INFEASIBLE_STOP, True,
@@ -42,6 +43,7 @@ def _core_args(params, t, v, motion, accel, *, ambient=None, aux=None):
 
 
 def _outputs(n):
+    """The outputs (rows, every row written, summary vector, run constants)."""
     return (
         np.full((L.N_OUTPUTS, n), np.nan),
         L.ROWS_EVERY,
@@ -69,36 +71,38 @@ PARAMS = {
 @pytest.mark.parametrize("name", sorted(PARAMS))
 @pytest.mark.parametrize("jit", [True, False])
 def test_the_loops_own_motion_rows_are_step_motions(name, interval, jit):
-    """run_core computing the rows' speed and acceleration itself (MOTION_PAPER/INTERVAL) gives
-    every output row and the summary of run_core handed vehicle.step_motion's rows."""
+    """The loop computing the rows' speed and acceleration itself (MOTION_PAPER/INTERVAL) gives
+    every output row and the summary of the loop handed vehicle.step_motion's rows (motion
+    left out: MOTION_ROWS, as the batch calls it)."""
     params = PARAMS[name]().with_values({"vehicle.interval_speed": float(interval)})
     version = loop.params_version(params) if jit else None
-    kernel = engine_compile.kernel("run_core", jit, version=version)
+    kernel = engine_compile.kernel("run", jit, version=version)
     for n in (2, 3, 400):
         t, v = _drive(n)
         speed_row, accel = step_motion(t, v, interval)
         given = _outputs(n)
-        kernel(*_core_args(params, t, speed_row, loop.MOTION_ROWS, accel), *given)
+        kernel(*_core_args(params, t, speed_row, accel), *given)
         own = _outputs(n)
         motion = loop.MOTION_INTERVAL if interval else loop.MOTION_PAPER
-        kernel(*_core_args(params, t, v, motion, np.zeros(1)), *own)
+        kernel(*_core_args(params, t, v, np.zeros(1)), *own, motion)
         assert _same(given[0], own[0]), (name, n)
         assert _same(given[2], own[2]), (name, n)
 
 
 @pytest.mark.parametrize("name", sorted(PARAMS))
 def test_the_lean_entry_is_the_loop_with_constant_channels(name):
-    """run_plain (a drive without channels, 17 arguments) is run_core with the constant
-    channels written out, to the bit, in the version simulate() takes and the full one."""
+    """run_plain (a drive without channels, 17 arguments) is the loop (engine.loop.run) with
+    the constant channels written out, to the bit, in the version simulate() takes and the
+    full one."""
     params = PARAMS[name]()
     t, v = _drive(600, seed=9)
     ambient, aux = np.array([3.5]), np.array([1.25])
     for version in {loop.params_version(params), (True, True, True)}:
         core = _outputs(t.size)
-        engine_compile.kernel("run_core", True, version=version)(
-            *_core_args(params, t, v, loop.MOTION_PAPER, np.zeros(1), ambient=ambient, aux=aux),
-            *core,
-        )
+        engine_compile.kernel("run", True, version=version)(
+            *_core_args(params, t, v, np.zeros(1), ambient=ambient, aux=aux), *core,
+            loop.MOTION_PAPER,
+        )  # fmt: skip
         plain = _outputs(t.size)
         engine_compile.kernel("run_plain", True, version=version)(
             t, v, loop.MOTION_PAPER, aux, ambient, L.ocv_table(params), L.pack_scalars(params),
@@ -114,11 +118,11 @@ def test_a_stride_other_than_0_or_1_is_refused(jit):
     loop refuses it instead."""
     params = load_params("paper-table2")
     t, v = _drive(10)
-    args = list(_core_args(params, t, v, loop.MOTION_PAPER, np.zeros(1)))
-    args[13] = 2  # aux_stride
-    args[12] = np.full(2 * t.size, 1.0)
+    args = list(_core_args(params, t, v, np.zeros(1)))
+    args[12] = 2  # aux_stride
+    args[11] = np.full(2 * t.size, 1.0)
     with pytest.raises(ValueError, match="stride"):
-        engine_compile.kernel("run_core", jit)(*args, *_outputs(t.size))
+        engine_compile.kernel("run", jit)(*args, *_outputs(t.size), loop.MOTION_PAPER)
 
 
 @pytest.mark.parametrize("jit", [True, False])

@@ -85,7 +85,7 @@ def test_a_plain_run_that_python_cannot_finish_is_the_compiled_one(monkeypatch):
     p = load_params().with_values({**dict.fromkeys(off, 0.0), "thermal.heat_capacity_J_K": 1.0})
     with np.errstate(all="ignore"):
         compiled = simulate("sinusoid", p, integrator="euler", jit=True)
-    plain = engine_compile.kernel("run_core", False)
+    plain = engine_compile.kernel("run", False)
     calls = []
 
     def spy(*args):
@@ -96,7 +96,7 @@ def test_a_plain_run_that_python_cannot_finish_is_the_compiled_one(monkeypatch):
             raise
 
     monkeypatch.setattr(engine_compile, "prefer_compiled", lambda steps: False)
-    monkeypatch.setitem(engine_compile._ready, ("run_core", False), spy)
+    monkeypatch.setitem(engine_compile._ready, ("run", False), spy)
     auto = simulate("sinusoid", p, integrator="euler", jit="auto")
     assert calls  # plain Python did raise
     assert auto.status == compiled.status == "numerical_failure"

@@ -258,8 +258,8 @@ def simulate(
     # (plan.version), and those parts (plan.parts: their output rows are constants, left to
     # _ColumnBuilder)
     inputs = (
-        time_s, speed, _ZERO, plan.motion, sin_g, cos_g, wind_arr, g_stride, extra,
-        extra_stride, heat, heat_stride, aux_current, aux_stride, ambient, ambient_stride,
+        time_s, speed, _ZERO, sin_g, cos_g, wind_arr, g_stride, extra, extra_stride, heat,
+        heat_stride, aux_current, aux_stride, ambient, ambient_stride,
         pressure, pressure_stride, measured, use_measured, btms_enable, btms_stride, plan.ocv,
         scalars, plan.vehicle, float(t0_C), soc0, integrator_code, on_infeasible_code,
         True if stop_at_floor is None else bool(stop_at_floor),
@@ -277,13 +277,13 @@ def simulate(
             "run_plain", True, steps=n, version=plan.version
         )(
             time_s, speed, plan.motion, aux_current, ambient, plan.ocv, scalars, plan.vehicle,
-            inputs[25], soc0, integrator_code, on_infeasible_code, inputs[29], out, _WRITE_ROWS,
+            inputs[24], soc0, integrator_code, on_infeasible_code, inputs[28], out, _WRITE_ROWS,
             summary_vector, constants,
         )  # fmt: skip
     else:
         rows, status, infeasible_row, floor_row = engine_compile.kernel(
-            "run_core", jit, steps=n, version=plan.version
-        )(*inputs, out, _WRITE_ROWS, summary_vector, constants)
+            "run", jit, steps=n, version=plan.version
+        )(*inputs, out, _WRITE_ROWS, summary_vector, constants, plan.motion)
     if rows == 0:
         raise InfeasibleError(
             f"{cycle.name}: the power demand at the first sample (t = {time_s[0]:.6g} s) exceeds "
@@ -322,9 +322,9 @@ def simulate(
             # the summary of the rows kept, not of the run past its failure: the same kernel
             # on the first `kept` samples gives those rows and their accumulators
             summary_vector = np.empty(L.N_SUMMARY)
-            engine_compile.kernel("run_core", jit, steps=kept, version=plan.version)(
-                *_cut_inputs(inputs, kept, compiled), np.empty((L.N_OUTPUTS, kept)),
-                _WRITE_ROWS, summary_vector, constants,
+            engine_compile.kernel("run", jit, steps=kept, version=plan.version)(
+                *_cut_inputs(inputs, kept, plan.motion, compiled), np.empty((L.N_OUTPUTS, kept)),
+                _WRITE_ROWS, summary_vector, constants, MOTION_ROWS,
             )  # fmt: skip
             summary_vector = summary_vector.tolist()
     if summary_vector[L.S_ETA_NEG_COUNT] or not (
@@ -366,27 +366,28 @@ def simulate(
     return Result(frame, summary, warnings, params, cycle, status_name, _build=build)
 
 
-def _cut_inputs(inputs: tuple, m: int, compiled: bool) -> tuple:
-    """The loop's inputs (``run_core``'s arguments up to the outputs) on the first ``m``
-    samples (after a guard cut): those with a row per sample cut, the others as they are. The
-    rows' motion is computed here on the whole drive and handed over (``MOTION_ROWS``): the
-    interval's convention takes the last kept row's from the sample after it."""
-    time_s, speed, motion = inputs[0], inputs[1], inputs[3]
+def _cut_inputs(inputs: tuple, m: int, motion: int, compiled: bool) -> tuple:
+    """The loop's inputs (:func:`evtherm.engine.loop.run`'s arguments up to the outputs) on the
+    first ``m`` samples (after a guard cut): those with a row per sample cut, the others as
+    they are. The rows' motion (``motion``: the run's convention) is computed here on the
+    whole drive and handed over (for ``MOTION_ROWS``): the interval's convention takes the
+    last kept row's from the sample after it."""
+    time_s, speed = inputs[0], inputs[1]
     n = time_s.size
     speed_row, accel = np.empty(n), np.empty(n)
     engine_compile.kernel("motion", compiled)(
         time_s, speed, motion == MOTION_INTERVAL, speed_row, accel
     )
-    g_stride, extra_stride, heat_stride = inputs[7], inputs[9], inputs[11]
-    aux_stride, ambient_stride, pressure_stride = inputs[13], inputs[15], inputs[17]
-    use_measured, btms_stride = inputs[19], inputs[21]
+    g_stride, extra_stride, heat_stride = inputs[6], inputs[8], inputs[10]
+    aux_stride, ambient_stride, pressure_stride = inputs[12], inputs[14], inputs[16]
+    use_measured, btms_stride = inputs[18], inputs[20]
     per_sample = (
-        True, True, True, False, g_stride, g_stride, g_stride, False, extra_stride, False,
+        True, True, True, g_stride, g_stride, g_stride, False, extra_stride, False,
         heat_stride, False, aux_stride, False, ambient_stride, False, pressure_stride, False,
         use_measured, False, btms_stride, False, False, False, False, False, False, False,
         False, False,
     )  # fmt: skip
-    rows = (time_s, speed_row, accel, MOTION_ROWS, *inputs[4:])
+    rows = (time_s, speed_row, accel, *inputs[3:])
     return tuple(x[:m] if cut else x for x, cut in zip(rows, per_sample, strict=True))
 
 

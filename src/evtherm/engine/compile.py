@@ -32,9 +32,7 @@ from typing import Any
 #: name -> (module, function, parallel)
 REGISTRY: dict[str, tuple[str, str, bool]] = {
     "run": ("evtherm.engine.loop", "run", False),
-    # simulate()'s: the loop with the rows' motion and the outputs' magnitude in it
-    "run_core": ("evtherm.engine.loop", "run_core", False),
-    # ... and on a drive without channels, in fewer arguments
+    # simulate()'s on a drive without channels, in fewer arguments
     "run_plain": ("evtherm.engine.loop", "run_plain", False),
     "runs": ("evtherm.engine.loop", "runs_kernel", True),
     # the lock-step batch: one kernel per version of the step, see lanes_kernel() below
@@ -63,7 +61,7 @@ PLAIN: dict[str, str] = {
 FASTMATH: dict[str, set[str]] = {"magnitude": {"reassoc"}, "all_zero": {"reassoc"}}
 #: The functions of a kernel module that its kernels call (compiled with them, not inlined).
 HELPERS: dict[str, tuple[str, ...]] = {
-    "evtherm.engine.loop": ("run_core", "run", "run_plain", "batch_run"),
+    "evtherm.engine.loop": ("run", "run_plain", "batch_run"),
     "evtherm.engine.lanes": (
         "lanes_step",
         "load_segment",
@@ -78,7 +76,6 @@ HELPERS: dict[str, tuple[str, ...]] = {
 #: What a kernel is called for, in the line printed during a long compile.
 PURPOSE = {
     "run": "simulation",
-    "run_core": "simulation",
     "run_plain": "simulation",
     "runs": "batch (per run)",
     "lanes": "batch",
@@ -107,7 +104,6 @@ _state: dict[str, Any] = {}
 #: slower than floats.
 ON_LISTS: dict[str, tuple[str, ...]] = {
     "run": ("out", "summary", "c"),
-    "run_core": ("out", "summary", "c"),
     "run_plain": ("out", "summary", "c"),
 }
 #: With ``jit="auto"`` (the default of :func:`evtherm.simulate` and
@@ -172,7 +168,7 @@ def resolve_jit(jit: bool | str, steps: int) -> bool:
 
 
 #: The kernels with versions of the one run (:data:`evtherm.engine.loop.VERSION_GENERAL`...).
-RUN_VERSIONED = ("run", "run_core", "run_plain", "runs", "batch_run")
+RUN_VERSIONED = ("run", "run_plain", "runs", "batch_run")
 #: The version with every part decided at run time (the plain-Python module's).
 FULL_VERSION = (True, True, True)
 

@@ -149,6 +149,14 @@ VERSION_RESPONSIVE = True
 VERSION_CABIN = True
 
 
+#: ``motion`` of :func:`run`: ``speed_mps`` and ``accel_mps2`` are the rows' speed and
+#: acceleration (a batch computes them beforehand), or the drive's sample speeds, the rows'
+#: computed in the loop (:func:`.step.motion_row`) in the paper's or the interval's convention
+MOTION_ROWS = 0
+MOTION_PAPER = 1
+MOTION_INTERVAL = 2
+
+
 def run_parts(scalars, vehicle):
     """``{"general": ..., "responsive": ..., "cabin": ...}``: whether a run with these
     parameter vectors uses the BTMS thermostat or road-load form, a response to temperature
@@ -189,12 +197,30 @@ def params_version(params) -> tuple[bool, bool, bool]:
     return cached
 
 
+def run_plain(
+    time_s, speed_mps, motion, aux_current_A, ambient_C, ocv_table_V, scalars, vehicle, t0_C,
+    soc0_pct, integrator, on_infeasible, stop_at_floor, out, write_rows, summary, c,
+):  # fmt: skip
+    """:func:`run` on a drive without channels (no grade, wind, extra power or heat, a
+    constant ambient and auxiliary current, the run's own air pressure, the BTMS enabled, the
+    current from the speed): :func:`evtherm.simulate`'s common case, in half the arguments
+    (the call's cost is about 45 ns an argument)."""
+    zero = np.zeros(1)
+    one = np.ones(1)
+    return run(
+        time_s, speed_mps, zero, zero, one, zero, 0, zero, 0, zero, 0, aux_current_A, 0,
+        ambient_C, 0, np.full(1, math.nan), 0, zero, False, one, 0, ocv_table_V, scalars,
+        vehicle, t0_C, soc0_pct, integrator, on_infeasible, stop_at_floor, out, write_rows,
+        summary, c, motion,
+    )  # fmt: skip
+
+
 def run(
     time_s, speed_mps, accel_mps2, sin_grade, cos_grade, wind_mps, grade_stride, extra_W,
     extra_stride, heat_W, heat_stride, aux_current_A, aux_stride, ambient_C, ambient_stride,
     pressure_Pa, pressure_stride, measured_current_A, use_measured, btms_enable, btms_stride,
     ocv_table_V, scalars, vehicle, t0_C, soc0_pct, integrator, on_infeasible, stop_at_floor, out,
-    write_rows, summary, c,
+    write_rows, summary, c, motion=MOTION_ROWS,
 ):  # fmt: skip
     """The one time loop. Inputs indexed ``x[j * stride]`` (stride 1, or 0: a constant channel).
 
@@ -210,53 +236,13 @@ def run(
     may also be a list (of lists for ``out``): plain Python then runs on floats, not NumPy
     scalars (several times faster; :func:`evtherm.engine.compile.kernel` does it for a plain
     run). Returns ``(rows, status, infeasible_row, floor_row)``.
+
+    ``motion`` (:data:`MOTION_ROWS` when left out, a constant the compiled loop is pruned by):
+    ``speed_mps`` and ``accel_mps2`` are the rows' speed and acceleration, as a batch computes
+    them beforehand; :data:`MOTION_PAPER` or :data:`MOTION_INTERVAL` (:func:`evtherm.simulate`):
+    ``speed_mps`` holds the drive's sample speeds and the loop computes each row's in that
+    convention (:func:`.step.motion_row`), ``accel_mps2`` is not read.
     """
-    return run_core(
-        time_s, speed_mps, accel_mps2, MOTION_ROWS, sin_grade, cos_grade, wind_mps,
-        grade_stride, extra_W, extra_stride, heat_W, heat_stride, aux_current_A, aux_stride,
-        ambient_C, ambient_stride, pressure_Pa, pressure_stride, measured_current_A,
-        use_measured, btms_enable, btms_stride, ocv_table_V, scalars, vehicle, t0_C, soc0_pct,
-        integrator, on_infeasible, stop_at_floor, out, write_rows, summary, c,
-    )  # fmt: skip
-
-
-def run_plain(
-    time_s, speed_mps, motion, aux_current_A, ambient_C, ocv_table_V, scalars, vehicle, t0_C,
-    soc0_pct, integrator, on_infeasible, stop_at_floor, out, write_rows, summary, c,
-):  # fmt: skip
-    """:func:`run_core` on a drive without channels (no grade, wind, extra power or heat, a
-    constant ambient and auxiliary current, the run's own air pressure, the BTMS enabled, the
-    current from the speed): :func:`evtherm.simulate`'s common case, in half the arguments
-    (the call's cost is about 45 ns an argument)."""
-    zero = np.zeros(1)
-    one = np.ones(1)
-    return run_core(
-        time_s, speed_mps, zero, motion, zero, one, zero, 0, zero, 0, zero, 0, aux_current_A,
-        0, ambient_C, 0, np.full(1, math.nan), 0, zero, False, one, 0, ocv_table_V, scalars,
-        vehicle, t0_C, soc0_pct, integrator, on_infeasible, stop_at_floor, out, write_rows,
-        summary, c,
-    )  # fmt: skip
-
-
-#: ``motion`` of :func:`run_core`: ``speed_mps`` and ``accel_mps2`` are the rows' speed and
-#: acceleration (a batch computes them beforehand), or the drive's sample speeds, the rows'
-#: computed in the loop (:func:`.step.motion_row`) in the paper's or the interval's convention
-MOTION_ROWS = 0
-MOTION_PAPER = 1
-MOTION_INTERVAL = 2
-
-
-def run_core(
-    time_s, speed_mps, accel_mps2, motion, sin_grade, cos_grade, wind_mps, grade_stride,
-    extra_W, extra_stride, heat_W, heat_stride, aux_current_A, aux_stride, ambient_C,
-    ambient_stride, pressure_Pa, pressure_stride, measured_current_A, use_measured, btms_enable,
-    btms_stride, ocv_table_V, scalars, vehicle, t0_C, soc0_pct, integrator, on_infeasible,
-    stop_at_floor, out, write_rows, summary, c,
-):  # fmt: skip
-    """:func:`run` with the rows' motion computed in the loop when ``motion`` says so
-    (:data:`MOTION_PAPER`, :data:`MOTION_INTERVAL`: ``speed_mps`` holds the sample speeds,
-    ``accel_mps2`` is not read): :func:`evtherm.simulate`'s, one pass over the drive instead
-    of two."""
     n = len(time_s)
     # a channel's row j is x[j & mask]: mask -1 (every bit) for stride 1, 0 for stride 0; an
     # index known not negative, which spares the wraparound of a negative one on every load
