@@ -11,7 +11,8 @@ to ``evtherm.simulate_batch``, packing and the summary DataFrame included. Next 
 same rounds, the internal ``_run`` on the same sets packed once: the ratio is the public
 call's work around the kernel. Medians of interleaved rounds.
 
-Run: ``PYTHONPATH=src python benchmarks/bench_public_batch.py [--smoke] [--runs N]``.
+Run: ``PYTHONPATH=src python benchmarks/bench_public_batch.py [--smoke] [--runs N] [--only TEXT]``
+(``--only``: the cases whose label contains TEXT, e.g. ``full``).
 """
 
 from __future__ import annotations
@@ -79,6 +80,9 @@ def main() -> int:
     ]  # fmt: skip
     if smoke:
         cases = cases[:1]
+    if "--only" in sys.argv:  # the cases whose label contains this text
+        text = sys.argv[sys.argv.index("--only") + 1]
+        cases = [case for case in cases if text in case[0]]
     n_steps = runs * len(udds)
     print(f"{runs} distinct sets x UDDS ({len(udds)} steps) = {n_steps:,} vehicle-steps, 2 threads")
     drives = [udds]
