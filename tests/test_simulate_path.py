@@ -97,6 +97,7 @@ def test_the_lean_entry_is_the_loop_with_constant_channels(name):
     params = PARAMS[name]()
     t, v = _drive(600, seed=9)
     ambient, aux = np.array([3.5]), np.array([1.25])
+    written = simulation._written_rows(params, simulation.params_parts(params), False)
     for version in {loop.params_version(params), (True, True, True)}:
         core = _outputs(t.size)
         engine_compile.kernel("run", True, version=version)(
@@ -104,12 +105,27 @@ def test_the_lean_entry_is_the_loop_with_constant_channels(name):
             loop.MOTION_PAPER,
         )  # fmt: skip
         plain = _outputs(t.size)
-        engine_compile.kernel("run_plain", True, version=version)(
+        got = engine_compile.kernel("run_plain", True, version=version)(
             t, v, loop.MOTION_PAPER, aux, ambient, L.ocv_table(params), L.pack_scalars(params),
             L.pack_vehicle(params), 21.0, 90.0, L.INTEGRATOR_EXACT, L.ON_INFEASIBLE_STOP, True,
-            *plain,
+            *plain, written,
         )  # fmt: skip
         assert _same(core[0], plain[0]) and _same(core[2], plain[2]), version
+        # and the magnitude of the rows written, in the same call: the sum of their entries'
+        # magnitudes (math.fsum; the compiled sum in any order, to 1e-12)
+        rows, *_, total = got
+        want = math.fsum(abs(float(x)) for k in written for x in plain[0][k, :rows])
+        assert total == pytest.approx(want, rel=1e-12)
+    # a NaN ambient spoils the temperature from the second row on: the total is NaN (the check
+    # fails); no rows asked for: 0.0
+    kernel = engine_compile.kernel("run_plain", True, version=loop.params_version(params))
+    head = (t, v, loop.MOTION_PAPER, aux)
+    tail = (L.ocv_table(params), L.pack_scalars(params), L.pack_vehicle(params), 21.0, 90.0,
+            L.INTEGRATOR_EXACT, L.ON_INFEASIBLE_STOP, True)  # fmt: skip
+    spoiled = _outputs(t.size)
+    *_, total = kernel(*head, np.array([math.nan]), *tail, *spoiled, written)
+    assert np.isnan(spoiled[0][L.O_TEMPERATURE][1:]).all() and math.isnan(total)
+    assert kernel(*head, ambient, *tail, *_outputs(t.size), np.zeros(0, dtype=np.int64))[-1] == 0
 
 
 @pytest.mark.parametrize("jit", [True, False])

@@ -268,22 +268,25 @@ def simulate(
     # the summary vector and the run constants: this thread's scratch (read before return)
     scratch = _SCRATCH.__dict__.get("vectors") or _scratch()
     summary_vector, constants = scratch
+    written = plan.written_heat if heat_stride else plan.written
     if compiled and not (
         g_stride or extra_stride or heat_stride or aux_stride or ambient_stride
         or pressure_stride or use_measured or btms_stride
     ):  # fmt: skip
-        # a drive without channels: the same loop in half the arguments (engine.loop.run_plain)
-        rows, status, infeasible_row, floor_row = engine_compile.kernel(
+        # a drive without channels: the same loop in half the arguments, and the magnitude
+        # of the rows it wrote in the same call (engine.loop.run_plain)
+        rows, status, infeasible_row, floor_row, total = engine_compile.kernel(
             "run_plain", True, steps=n, version=plan.version
         )(
             time_s, speed, plan.motion, aux_current, ambient, plan.ocv, scalars, plan.vehicle,
             inputs[24], soc0, integrator_code, on_infeasible_code, inputs[28], out, _WRITE_ROWS,
-            summary_vector, constants,
+            summary_vector, constants, written,
         )  # fmt: skip
     else:
         rows, status, infeasible_row, floor_row = engine_compile.kernel(
             "run", jit, steps=n, version=plan.version
         )(*inputs, out, _WRITE_ROWS, summary_vector, constants, plan.motion)
+        total = None
     if rows == 0:
         raise InfeasibleError(
             f"{cycle.name}: the power demand at the first sample (t = {time_s[0]:.6g} s) exceeds "
@@ -302,8 +305,7 @@ def simulate(
         out, time_s, speed, ambient, params, parts, heat_stride != 0,
         float(constants[L.K_AIR_DENSITY]), plan.interval, compiled,
     )  # fmt: skip
-    written = plan.written_heat if heat_stride else plan.written
-    if _sound(out, written, ambient, summary_vector, params, compiled):
+    if _sound(out, written, ambient, summary_vector, params, compiled, total):
         frame = None
         # an SOC below 0 is below the floor (in [0, 100]), which the loop notes (S_BELOW_ROW)
         if summary_vector[L.S_SOC_MAX] > 100.0 + 1e-9 or (
@@ -550,15 +552,18 @@ class _ColumnBuilder:
 _SAFE_MAGNITUDE = 1e100
 
 
-def _sound(out: np.ndarray, written, ambient: np.ndarray, sv, params: Params, jit) -> bool:
+def _sound(
+    out: np.ndarray, written, ambient: np.ndarray, sv, params: Params, jit, total=None
+) -> bool:
     """True when the guard of :func:`evtherm.guards.finish_run` would find nothing: every
     output finite, the temperatures physical, and the magnitudes such that the derived columns
     (power, heat terms: products of two or three of them) are finite too. One compiled pass
     over the rows the loop wrote (``written``; the others hold finite constants) sums their
     magnitudes (:func:`evtherm.engine.arrays.magnitude`: NaN or inf when one is, and at least
     the largest); False sends the run through the guard itself, which finds the first bad
-    row. ``jit``: as :func:`simulate`'s (a bool: the compiled pass or NumPy's). The tests in
-    the order of their cost (they are all made unless one fails)."""
+    row. ``jit``: as :func:`simulate`'s (a bool: the compiled pass or NumPy's); ``total``: that
+    sum when the loop's call gave it (:func:`evtherm.engine.loop.run_plain`). The tests in the
+    order of their cost (they are all made unless one fails)."""
     rows = out.shape[1]
     if rows == 0:
         return True
@@ -569,7 +574,11 @@ def _sound(out: np.ndarray, written, ambient: np.ndarray, sv, params: Params, ji
         # a drive's ambient channel (a constant one is checked where it is set)
         and (ambient.size == 1 or abs(float(ambient.max())) < _SAFE_MAGNITUDE)
         and (ambient.size == 1 or abs(float(ambient.min())) < _SAFE_MAGNITUDE)
-        and engine_compile.kernel("magnitude", _compiled(jit))(out, written, rows)
+        and (
+            engine_compile.kernel("magnitude", _compiled(jit))(out, written, rows)
+            if total is None
+            else total
+        )
         < _SAFE_MAGNITUDE  # False for NaN
     )
 

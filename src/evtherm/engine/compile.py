@@ -61,7 +61,8 @@ PLAIN: dict[str, str] = {
 FASTMATH: dict[str, set[str]] = {"magnitude": {"reassoc"}, "all_zero": {"reassoc"}}
 #: The functions of a kernel module that its kernels call (compiled with them, not inlined).
 HELPERS: dict[str, tuple[str, ...]] = {
-    "evtherm.engine.loop": ("run", "run_plain", "batch_run"),
+    # (magnitude: engine.arrays', run_plain's check, compiled with its FASTMATH flags)
+    "evtherm.engine.loop": ("run", "run_plain", "batch_run", "magnitude"),
     "evtherm.engine.lanes": (
         "lanes_step",
         "load_segment",
@@ -556,7 +557,9 @@ def _namespace(module, constants: dict | None = None, suffix: str = "") -> dict:
         loop_ns = _namespace(import_module("evtherm.engine.loop"))
         ns["batch_run"] = loop_ns["batch_run"]
     for name in HELPERS[module.__name__]:
-        ns[name] = _jit(getattr(module, name), ns, False, suffix=suffix)
+        ns[name] = _jit(
+            getattr(module, name), ns, False, suffix=suffix, fastmath=FASTMATH.get(name)
+        )
     _namespaces[key] = ns
     return ns
 

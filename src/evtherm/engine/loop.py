@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from .arrays import magnitude
 from .layout import (
     INTEGRATOR_EXACT,
     K_CAB_INITIAL,
@@ -199,20 +200,23 @@ def params_version(params) -> tuple[bool, bool, bool]:
 
 def run_plain(
     time_s, speed_mps, motion, aux_current_A, ambient_C, ocv_table_V, scalars, vehicle, t0_C,
-    soc0_pct, integrator, on_infeasible, stop_at_floor, out, write_rows, summary, c,
+    soc0_pct, integrator, on_infeasible, stop_at_floor, out, write_rows, summary, c, written,
 ):  # fmt: skip
     """:func:`run` on a drive without channels (no grade, wind, extra power or heat, a
     constant ambient and auxiliary current, the run's own air pressure, the BTMS enabled, the
     current from the speed): :func:`evtherm.simulate`'s common case, in half the arguments
-    (the call's cost is about 45 ns an argument)."""
+    (the call's cost is about 45 ns an argument). Returns :func:`run`'s four results and
+    :func:`.arrays.magnitude` of the rows ``written`` (int64 row indices) over the rows run,
+    the bound simulate() checks its outputs by, in the same call (0.0 for no rows)."""
     zero = np.zeros(1)
     one = np.ones(1)
-    return run(
+    rows, status, infeasible_row, floor_row = run(
         time_s, speed_mps, zero, zero, one, zero, 0, zero, 0, zero, 0, aux_current_A, 0,
         ambient_C, 0, np.full(1, math.nan), 0, zero, False, one, 0, ocv_table_V, scalars,
         vehicle, t0_C, soc0_pct, integrator, on_infeasible, stop_at_floor, out, write_rows,
         summary, c, motion,
     )  # fmt: skip
+    return rows, status, infeasible_row, floor_row, magnitude(out, written, rows)
 
 
 def run(
