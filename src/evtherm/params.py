@@ -535,13 +535,13 @@ def _check_losses(pt: PowertrainParams) -> None:
     _finite("powertrain.loss_quadratic_per_W", c2)
     if c0 < 0:
         raise ParameterError(
-            f"powertrain.loss_noload_W = {c0!r}: expected a value >= 0 (a negative no-load loss "
-            "gives negative battery power at small positive wheel power)"
+            f"powertrain.loss_noload_W = {c0:.6g}: expected a value >= 0 (a negative no-load "
+            "loss gives negative battery power at small wheel power)"
         )
     if c2 < 0:
         raise ParameterError(
-            f"powertrain.loss_quadratic_per_W = {c2!r}: expected a value >= 0 (a negative "
-            "quadratic loss gives negative battery power at large positive wheel power)"
+            f"powertrain.loss_quadratic_per_W = {c2:.6g}: expected a value >= 0 (a negative "
+            "quadratic loss gives negative battery power at large wheel power)"
         )
     slope = 1.0 / pt.efficiency_drive + c1
     if slope >= 0:
