@@ -133,10 +133,14 @@ def evtherm_timings(cycle, params, repeats: int) -> dict:
 
     # the bare kernel (engine.loop.run), with the inputs simulate hands it, in its version
     kernel, args = kernel_call(cycle, params, 22.0, 22.0, layout.ROWS_VARYING)
+    # each line after its own warm-up of as many calls as it times: right after FastSim's runs
+    # the first ~100 calls of a microsecond-long function run 5-10 % slow on this virtual
+    # machine (docs/performance.md, session 7), which a median of 31 calls after one warm-up
+    # call still sat in
     return {
-        "simulate()": median_time(lambda: simulate(cycle, params).summary, repeats),
-        "run_arrays()": median_time(lambda: run_arrays(cycle, params), repeats),
-        "kernel only": median_time(lambda: kernel(*args), repeats),
+        "simulate()": median_time(lambda: simulate(cycle, params).summary, repeats, warmup=repeats),
+        "run_arrays()": median_time(lambda: run_arrays(cycle, params), repeats, warmup=repeats),
+        "kernel only": median_time(lambda: kernel(*args), repeats, warmup=repeats),
     }
 
 
@@ -172,7 +176,7 @@ def main() -> int:
     from evtherm.cycles import read_cycle_file
 
     udds = read_cycle_file(CYCLES_DIR / "udds.csv")
-    repeats = 1 if smoke else 31
+    repeats = 1 if smoke else 301
     baseline, note = fastsim_timing(CYCLES_DIR / "udds.csv", 1 if smoke else 15)
     print(note)
     timings = evtherm_timings(udds, params, repeats)
