@@ -152,6 +152,9 @@ def pack_params(params_list: Sequence[Params | str]) -> PackedParams:
     # whose packed vectors and tables are then computed once too
     loaded: dict[str, Params] = {}
     plist = []
+    # one kept row per set (_batch_row): its vectors and per-set values side by side, so that
+    # the N sets become the packed arrays in one np.array and a few column slices
+    entries = []
     for p in params_list:
         if not isinstance(p, Params):
             key = str(p)
@@ -159,11 +162,9 @@ def pack_params(params_list: Sequence[Params | str]) -> PackedParams:
                 loaded[key] = load_params(p)
             p = loaded[key]
         plist.append(p)
+        entries.append(p.__dict__.get("_batch_row") or _batch_row(p))
     if not plist:
         raise InputError("simulate_batch: expected at least one parameter set")
-    # one kept row per set (_batch_row): its vectors and per-set values side by side, so that
-    # the N sets become the packed arrays in one np.array and a few column slices
-    entries = [p.__dict__.get("_batch_row") or _batch_row(p) for p in plist]
     matrix = np.array([row for row, _ in entries])
     # each table once: sets that share their battery group share its table (ocv_table)
     first = entries[0][1]
@@ -734,8 +735,11 @@ def _run(
         full,
         raw,
     )
-    # the version of the one-run loop the per-run layouts compile: the parts any run needs
-    loop_version = run_version(packed.scalars.T, packed.vehicle.T)
+    def loop_version() -> tuple[bool, bool, bool]:
+        """The version of the one-run loop the per-run layouts compile: the parts any run
+        needs (computed only for those layouts: 0.4 ms for 4096 sets)."""
+        return run_version(packed.scalars.T, packed.vehicle.T)
+
     auto = layout == "auto"
     if auto:
         many = n_runs >= AUTO_LANES_MIN_RUNS * (offsets.size - 1)
@@ -755,7 +759,7 @@ def _run(
             kernel = engine_compile.lanes_kernel(version, jit)
             calls.append((kernel, (block_runs[chosen], block_drive[chosen], *arrays)))
     elif layout == "runs":
-        calls.append((engine_compile.kernel("runs", jit, version=loop_version), arrays))
+        calls.append((engine_compile.kernel("runs", jit, version=loop_version()), arrays))
     steps = n_runs * max_steps
     if (
         auto and jit and _auto_loop["steps"] + steps <= AUTO_LOOP_MAX_STEPS
@@ -767,10 +771,10 @@ def _run(
         for kernel, args in calls:
             kernel(*args)
     elif layout == "loop":
-        one_run = engine_compile.kernel("batch_run", jit, version=loop_version)
+        one_run = engine_compile.kernel("batch_run", jit, version=loop_version())
         _run_after_run(one_run, n_runs, arrays, _loop_threads(threads, n_runs) if jit else 1)
     elif layout == "runs":
-        runs = engine_compile.kernel("runs", jit, version=loop_version)
+        runs = engine_compile.kernel("runs", jit, version=loop_version())
         if plain_auto:
             runs = engine_compile.with_fallback("runs", runs)
         runs(*arrays)
