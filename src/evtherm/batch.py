@@ -735,6 +735,7 @@ def _run(
         full,
         raw,
     )
+
     def loop_version() -> tuple[bool, bool, bool]:
         """The version of the one-run loop the per-run layouts compile: the parts any run
         needs (computed only for those layouts: 0.4 ms for 4096 sets)."""
