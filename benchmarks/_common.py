@@ -38,6 +38,16 @@ PHYSICAL_FORM = {
     "vehicle.rolling_resistance": 0.009,
 }
 
+#: The cabin and the pack's heat paths on (issue 12's batch target): the climate control, a
+#: heater share into the pack and a chiller thermostat; bench_batch.py, bench_cabin.py and
+#: bench_public_batch.py time the default preset with these values.
+CABIN_ON = {
+    "hvac.enabled": 1.0,
+    "hvac.heater_to_pack_fraction": 0.1,
+    "btms.cooling_setpoint_C": 29.0,
+    "btms.cooling_power_W": 450.0,
+}
+
 
 def paper_terms(params, **values):
     """``params`` with every issue-11 response off and the physical force form (plus

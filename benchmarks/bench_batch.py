@@ -23,6 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import (  # noqa: E402
+    CABIN_ON,
     CYCLES_DIR,
     fmt_time,
     machine_line,
@@ -62,14 +63,7 @@ def main() -> int:
         "default preset, every term on": base,
         # the cabin and the pack's heat paths (issue 12): climate control, heater share into
         # the pack, a chiller thermostat (target >= 80 M/s, summaries, 2 threads)
-        "default preset, cabin and paths on": base.with_values(
-            {
-                "hvac.enabled": 1.0,
-                "hvac.heater_to_pack_fraction": 0.1,
-                "btms.cooling_setpoint_C": 29.0,
-                "btms.cooling_power_W": 450.0,
-            }
-        ),
+        "default preset, cabin and paths on": base.with_values(CABIN_ON),
     }
     if smoke:
         # one variant, summaries, lock-step only: the smoke run checks that the script runs;

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import CYCLES_DIR, fmt_time, machine_line, median_time, smoke_flag  # noqa: E402
+from _common import CABIN_ON, CYCLES_DIR, fmt_time, machine_line, median_time, smoke_flag  # noqa: E402
 
 
 def main() -> int:
@@ -48,14 +48,7 @@ def main() -> int:
     base = load_params("nissan-leaf-2013")
     variants = {
         "climate control off": base,
-        "climate control on": base.with_values(
-            {
-                "hvac.enabled": 1.0,
-                "hvac.heater_to_pack_fraction": 0.1,
-                "btms.cooling_setpoint_C": 29.0,
-                "btms.cooling_power_W": 450.0,
-            }
-        ),
+        "climate control on": base.with_values(CABIN_ON),
     }
     # the heater's coolant loop between the heater and the cabin (hvac.heater_loop)
     variants["climate control and loop on"] = variants["climate control on"].with_values(

@@ -24,6 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import (  # noqa: E402
+    CABIN_ON,
     CYCLES_DIR,
     fmt_time,
     machine_line,
@@ -32,14 +33,6 @@ from _common import (  # noqa: E402
     smoke_flag,
 )
 from bench_responses import ALL_ON  # noqa: E402
-
-#: The cabin and the pack's heat paths on (bench_cabin.py's "climate control on").
-CABIN_ON = {
-    "hvac.enabled": 1.0,
-    "hvac.heater_to_pack_fraction": 0.1,
-    "btms.cooling_setpoint_C": 29.0,
-    "btms.cooling_power_W": 450.0,
-}
 
 
 def distinct_sets(base, n: int, seed: int = 1) -> list:
