@@ -37,6 +37,9 @@ PAPER_TERMS = {
     "battery.charge_power_limit_W": 0.0,
     "battery.discharge_power_limit_W": 0.0,
 }
+#: The paper's terms with a constant-voltage pack and no resistance (the cabin tests' base: the
+#: pack's current is then the power over the voltage, with no ohmic heat).
+PAPER_CONSTANT_V = {**PAPER_TERMS, "battery.resistance_ohm": 0.0, "battery.voltage_curve": None}
 #: The Leaf preset's vehicle with a constant-voltage battery and fixed thermal values.
 BASE_VALUES = {
     **PAPER_TERMS,

@@ -18,11 +18,10 @@ import pytest
 import reference_model as ref
 from evtherm import load_params, simulate
 from evtherm.cycles import Cycle
-from modelsets import PAPER_TERMS
+from modelsets import PAPER_CONSTANT_V as PAPER
 
 LEAF = "nissan-leaf-2013"
 #: the paper's model (every issue 11 term off), a constant-voltage pack with R = 0
-PAPER = {**PAPER_TERMS, "battery.resistance_ohm": 0.0, "battery.voltage_curve": None}
 CABIN = {
     "hvac.enabled": 1.0,
     "hvac.setpoint_C": 22.0,

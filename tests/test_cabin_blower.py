@@ -17,10 +17,9 @@ from scipy.integrate import solve_ivp
 
 from evtherm import load_params, simulate
 from evtherm.cycles import Cycle
-from modelsets import PAPER_TERMS
+from modelsets import PAPER_CONSTANT_V as PAPER
 
 LEAF = "nissan-leaf-2013"
-PAPER = {**PAPER_TERMS, "battery.resistance_ohm": 0.0, "battery.voltage_curve": None}
 BLOWER = {
     "hvac.enabled": 1.0,
     "hvac.setpoint_C": 22.0,
