@@ -5,17 +5,27 @@ Usage (from the project root)::
     python3 scripts/fit_dyno_losses.py --data ../shared/data/bev-dyno/UDDS_HWY_US06_NYCC_CSS \\
         --out scripts/dyno-losses.toml
 
-Reads the 17 workbooks in place with ``evtherm.io.load_bev_dyno`` (averaged to 1 Hz with
-``evtherm.io.resample``; about 40 s), fits the battery power
+Reads the 17 workbooks in place with ``evtherm.io.load_bev_dyno`` at their own 20 Hz, the rate
+``evtherm validate`` runs them at without ``--resample`` (``--resample HZ`` averages them first
+with ``evtherm.io.resample``), fits the battery power
 
     P_b = P_acc + c0 + P_w + c1*|P_w| + c2*P_w^2,   P_w = (A [v > 0] + B v + C v^2 + M a) v
 
-(the issue 11 contract with efficiencies 1; ``a`` the backward difference of the speed, the
-engine's convention) by least squares to the measured terminal power ``U i`` of every test,
+(the issue 11 contract with efficiencies 1; ``v`` and ``a`` the mean speed and the acceleration
+of the interval each row is held over, ``vehicle.interval_speed = 1``, which the parameter file
+selects) by least squares to the measured terminal power ``U i`` of every test,
 prints per test the energy error and the current RMSE (model current = model power / measured
 voltage), and writes the parameter file. The car is unknown (Yuan et al. 2024 do not name it),
-so its road load A, B, C and inertial mass M are identified with the losses; what separates
-them:
+so its road load A, B, C and inertial mass M are identified with the losses.
+
+Why the interval rows: with the paper's rows (the sample speed and the backward difference,
+Eq. 15) the inertia power sums to the kinetic-energy change plus ``M/2 sum dV^2``, a bias
+that grows with the step (about 110 Wh on UDDS at 1 s for this car, nothing at the files'
+20 Hz). Losses fitted at 1 s on those rows absorbed it and came out 5-18 % low on the
+stop-and-go tests at 20 Hz; with the interval rows the kinetic energy is exact at any step
+and one parameter set holds at 1 Hz and at the files' own rate alike (fitted at 20 Hz, the
+energy errors at 1 Hz differ from those at 20 Hz by less than 1 point). What separates the
+parameters:
 
 - standstill samples give ``P_acc + c0`` (the contract applies c0 at every sample);
 - the constant-speed tests (50, 65, 80 km/h) fix ``(1 + c1) F_road(v) v + c2 (F_road v)^2``
@@ -25,7 +35,7 @@ them:
   scale of the road load.
 
 Each test's energy enters the fit as an extra residual (weight ``ENERGY_WEIGHT``) besides its
-1 Hz power samples, so that no long test dominates another's energy.
+power samples (normalised by their number), so that no long test dominates another's energy.
 
 Data: Yuan et al., Patterns 5(4), 2024, MOTIVES-LAB (MIT licence).
 """
@@ -46,6 +56,7 @@ except ImportError:  # running from a source checkout without an installed packa
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from evtherm.io import load_bev_dyno, resample
+from evtherm.vehicle import step_motion
 
 #: Residual weight of a test's relative energy error against its power samples (per 1 kW rms)
 ENERGY_WEIGHT = 30.0
@@ -60,19 +71,23 @@ TARGET_ENERGY_PCT = 5.0
 TARGET_CURRENT_PCT_OF_PEAK = 6.0
 
 
-def load_tests(folder: Path) -> dict[str, dict]:
+def load_tests(folder: Path, rate_hz: float | None = None) -> dict[str, dict]:
+    """The workbooks at their own rate (20 Hz, what ``evtherm validate`` runs on without
+    ``--resample``), or averaged to ``rate_hz`` with ``evtherm.io.resample``."""
     tests = {}
     for path in sorted(folder.glob("*.xlsx")):
-        drive = resample(load_bev_dyno(path)[0], 1.0)
+        drive = load_bev_dyno(path)[0]
+        if rate_hz is not None:
+            drive = resample(drive, rate_hz)
         d = drive.data
         t = d["time_s"].to_numpy(float)
         v = d["speed_mps"].to_numpy(float)
-        a = np.zeros_like(v)
-        a[1:] = np.diff(v) / np.diff(t)
+        # the interval rows the parameter file selects (vehicle.interval_speed = 1)
+        v_row, a_row = step_motion(t, v, interval=True)
         tests[drive.name] = {
             "t": t,
-            "v": v,
-            "a": a,
+            "v": v_row,
+            "a": a_row,
             "P": d["power_W"].to_numpy(float),
             "I": d["current_A"].to_numpy(float),
             "U": d["voltage_V"].to_numpy(float),
@@ -86,7 +101,7 @@ def model_power(p: np.ndarray, T: dict, *, moving_noload_W: float = 0.0) -> np.n
     """Battery power [W] of parameter vector ``p`` (see ``PARAM_NAMES``) on test ``T``."""
     p0, c1, c2_mw, a_n, b_n, c_n, m_kg = p
     v = T["v"]
-    moving = v > STANDSTILL_MPS
+    moving = v > 0.0  # the engine's gate of the constant road-load term
     p_w = (np.where(moving, a_n, 0.0) + b_n * v + c_n * v * v + m_kg * T["a"]) * v
     return (
         p0
@@ -179,13 +194,18 @@ def print_table(rows: list[dict]) -> None:
 
 
 def parameter_file(
-    p: np.ndarray, se: np.ndarray, names: list[str], standstill_W: float, mean_voltage_V: float
+    p: np.ndarray,
+    se: np.ndarray,
+    names: list[str],
+    standstill_W: float,
+    mean_voltage_V: float,
+    rate: str,
 ) -> str:
     """A parameter file (TOML) ``simulate`` and ``validate`` accept, every value sourced."""
     p0, c1, c2_mw, a_n, b_n, c_n, m_kg = p
     fit_src = (
         f"scripts/fit_dyno_losses.py, least squares on all {len(names)} bev-dyno tests "
-        "(1 Hz power and per-test energy)"
+        f"({rate} power and per-test energy)"
     )
 
     def src(i: int) -> str:
@@ -208,6 +228,9 @@ def parameter_file(
         f'road_load_B_N_per_mps = {{ value = {b_n:.4f}, source = "{src(4)}" }}',
         f'road_load_C_N_per_mps2 = {{ value = {c_n:.5f}, source = "{src(5)}" }}',
         'gravity_m_s2 = { value = 9.81, source = "standard gravity" }',
+        'interval_speed = { value = 1.0, source = "the rows the losses were fitted on: each '
+        "step at its interval's mean speed and acceleration (exact kinetic energy at any step; "
+        'scripts/fit_dyno_losses.py)" }',
         "",
         "[powertrain]",
         'aux_current_A = { value = 0.0, source = "replaced by powertrain.accessory_power_W" }',
@@ -248,11 +271,22 @@ def main(argv: list[str] | None = None) -> int:
         "--data", type=Path, default=Path("../shared/data/bev-dyno/UDDS_HWY_US06_NYCC_CSS")
     )
     parser.add_argument("--out", type=Path, default=None, help="write the parameter file here")
+    parser.add_argument(
+        "--resample",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="average the tests to this rate before fitting (default: their own 20 Hz)",
+    )
     args = parser.parse_args(argv)
     if not args.data.is_dir() or not any(args.data.glob("*.xlsx")):
         print(f"error: --data {args.data}: no .xlsx workbooks there", file=sys.stderr)
         return 2
-    tests = load_tests(args.data)
+    if args.resample is not None and not args.resample > 0.0:
+        print(f"error: --resample {args.resample:g}: expected a rate > 0 Hz", file=sys.stderr)
+        return 2
+    tests = load_tests(args.data, args.resample)
+    rate = "20 Hz" if args.resample is None else f"{args.resample:g} Hz"
     names = list(tests)
     stand = np.concatenate([T["P"][T["v"] <= STANDSTILL_MPS] for T in tests.values()])
     print(
@@ -278,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
     print_table(metrics(pv, tests, standstill_W=float(stand.mean())))
     if args.out:
         mean_u = float(np.mean(np.concatenate([T["U"] for T in tests.values()])))
-        text = parameter_file(p, se, names, float(stand.mean()), mean_u)
+        text = parameter_file(p, se, names, float(stand.mean()), mean_u, rate)
         args.out.write_text(text, encoding="utf-8")
         print(f"== parameter file written to {args.out}")
     return 0

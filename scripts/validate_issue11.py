@@ -53,7 +53,7 @@ def dyno(out: Path) -> None:
     files = [str(p) for p in sorted(DYNO.glob("*.xlsx"))]
     folder = out / "dyno"
     evtherm("validate", "--params", "scripts/dyno-losses.toml", *files, "--drive-from",
-            "speed", "--resample", "1", "--quiet", "--no-figures", "--force", "--out",
+            "speed", "--quiet", "--no-figures", "--force", "--out",
             str(folder))  # fmt: skip
     m = metrics(folder)
     print("| test | energy error [%] | current RMSE [% of peak] |")
@@ -73,7 +73,7 @@ def i3(out: Path) -> None:
         folder = out / f"i3-{label}"
         files = [str(I3 / f"{n}.csv.gz") for n in names]
         evtherm("validate", "--preset", "bmw-i3-60ah", *files, "--drive-from", "speed",
-                "--resample", "1", "--quiet", "--no-figures", "--force", "--out",
+                "--quiet", "--no-figures", "--force", "--out",
                 str(folder))  # fmt: skip
         m = metrics(folder)
         print(f"| {label} trip | energy error [%] | final SOC error [pts] | T RMSE [C] |")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -144,3 +145,34 @@ def test_default_leaf_reproduces_its_epa_tests_within_5_percent(fine):
         model[cycle] = res.summary["consumption_Wh_per_km"]
         assert model[cycle] == pytest.approx(battery_wh_per_km, rel=0.05), cycle
     assert model["hwfet"] > model["udds"]
+
+
+def test_dyno_loss_file_predicts_every_dyno_test_within_5_percent_at_the_files_own_rate():
+    """``scripts/dyno-losses.toml`` (identified by ``scripts/fit_dyno_losses.py``) against all
+    17 dyno tests from speed, at the workbooks' own 20 Hz as ``evtherm validate`` runs them
+    without ``--resample`` (issue 11's target), and averaged to 1 Hz: the measured battery
+    energy is integrated here from the logged voltage and current, not taken from the
+    validation's metrics. Before the file selected the interval rows, losses fitted at 1 s
+    came out 5-18 % low on the stop-and-go tests at 20 Hz."""
+    from evtherm.io import load_bev_dyno, resample
+    from evtherm.validate import validate_drive
+
+    folder = require(SHARED_DATA / "bev-dyno" / "UDDS_HWY_US06_NYCC_CSS")
+    params = load_params(Path(__file__).resolve().parents[1] / "scripts" / "dyno-losses.toml")
+    paths = sorted(folder.glob("*.xlsx"))
+    assert len(paths) == 17
+    errors = {}
+    for path in paths:
+        native = load_bev_dyno(path)[0]
+        for rate, drive in (("20 Hz", native), ("1 Hz", resample(native, 1.0))):
+            data = drive.data
+            t = data["time_s"].to_numpy(float)
+            p = (data["voltage_V"] * data["current_A"]).to_numpy(float)
+            measured_Wh = float(np.sum(p[:-1] * np.diff(t))) / 3600.0
+            model_Wh = float(validate_drive(drive, params, "speed").model["energy_Wh"][-1])
+            errors[path.stem, rate] = 100.0 * (model_Wh / measured_Wh - 1.0)
+    worst = max(errors, key=lambda k: abs(errors[k]))
+    assert all(abs(e) <= 5.0 for e in errors.values()), (worst, errors[worst], errors)
+    # the same set at both rates: the kinetic energy does not depend on the step
+    for path in paths:
+        assert abs(errors[path.stem, "20 Hz"] - errors[path.stem, "1 Hz"]) < 1.0, path.stem
