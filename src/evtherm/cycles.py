@@ -421,6 +421,9 @@ def read_cycle_file(path: str | Path) -> Cycle:
     speed = column(speed_key) * _SPEED_UNITS[speed_key]
     grade_key = next((c for c in columns if c in _GRADE_NAMES), None)
     grade = column(grade_key) if grade_key else None
+    if grade is not None and not np.count_nonzero(grade):
+        grade = None  # a flat road throughout (FASTSim's files carry a column of zeros), as
+        # the FASTSim resources are read: the runs then skip the grade channel's checks
     validate_trace(time_s, speed, where=str(path))  # the error names the file, not its stem
     try:
         cyc = Cycle(
