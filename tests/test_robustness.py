@@ -274,3 +274,29 @@ def test_fuzz_cycle_reader(tmp_path_factory, case):
 
 def test_toml_module_is_stdlib():
     assert math.isfinite(tomllib.loads("a = 1.0")["a"])
+
+
+def test_a_grade_column_of_zeros_reads_as_no_grade_and_a_hill_is_kept(tmp_path):
+    """FASTSim's cycle files carry a grade column of zeros: it reads as no grade (as the FASTSim
+    resources do), with the results of the same file without the column; one non-zero grade
+    keeps the whole channel, and it changes the energy."""
+    t = np.arange(0.0, 200.0)
+    v = np.clip(np.sin(t / 30.0) * 15.0, 0.0, None)
+    flat, hill, bare = tmp_path / "flat.csv", tmp_path / "hill.csv", tmp_path / "bare.csv"
+    grade = np.zeros_like(t)
+    lines = [f"{a:.1f},{b:.6f},{c:g}" for a, b, c in zip(t, v, grade, strict=True)]
+    flat.write_text("time_seconds,speed_meters_per_second,grade\n" + "\n".join(lines) + "\n")
+    grade[50] = 0.02
+    lines = [f"{a:.1f},{b:.6f},{c:g}" for a, b, c in zip(t, v, grade, strict=True)]
+    hill.write_text("time_seconds,speed_meters_per_second,grade\n" + "\n".join(lines) + "\n")
+    bare.write_text(
+        "time_seconds,speed_meters_per_second\n"
+        + "\n".join(f"{a:.1f},{b:.6f}" for a, b in zip(t, v, strict=True))
+        + "\n"
+    )
+    assert read_cycle_file(flat).grade is None
+    kept = read_cycle_file(hill).grade
+    assert kept is not None and kept[50] == 0.02 and np.count_nonzero(kept) == 1
+    e_flat = simulate(read_cycle_file(flat), BASE).summary["energy_kWh"]
+    assert e_flat == simulate(read_cycle_file(bare), BASE).summary["energy_kWh"]
+    assert simulate(read_cycle_file(hill), BASE).summary["energy_kWh"] > e_flat

@@ -782,7 +782,9 @@ def summarise(sv, time_s, params: Params, cycle: Cycle, status: str, warnings: l
     duration = time_last - time_first
     energy_kWh = energy_Wh / 1000.0
     floor = params.battery.soc_floor_pct
-    range_km, time_to_empty_s, range_basis = _range(sv, floor, duration, distance, status)
+    range_km, time_to_empty_s, range_basis = _range(
+        sv, floor, duration, distance, status, soc0, soc_last, below
+    )
     summary: dict[str, Any] = {
         "duration_s": duration,
         "distance_km": distance,
@@ -838,19 +840,21 @@ def summarise(sv, time_s, params: Params, cycle: Cycle, status: str, warnings: l
     return summary
 
 
-def _range(sv, floor: float, duration: float, distance: float, status: str = "") -> tuple:
+def _range(
+    sv, floor: float, duration: float, distance: float, status: str, soc0, soc_last, below
+) -> tuple:
     """``(range_km, time_to_empty_s, range_basis)``: distance and time to the SOC floor,
     reached (interpolated in the step) or extrapolated; or to the row where the BMS cut-off
-    ended the drive (``voltage_cutoff``)."""
-    soc0 = float(sv[L.S_SOC_FIRST])
-    soc_last = float(sv[L.S_SOC_LAST])
+    ended the drive (``voltage_cutoff``). ``soc0``, ``soc_last`` and ``below`` are the summary
+    vector's ``S_SOC_FIRST``, ``S_SOC_LAST`` and ``S_BELOW_ROW`` (as :func:`summarise` reads
+    them in one call); the vector itself is read only for a floor reached in the drive."""
     if soc0 <= floor:
         return 0.0, 0.0, "starts at the floor"
     if status == "voltage-cutoff":
         # the terminal voltage under load reached battery.cutoff_voltage_V at the last row,
         # before the SOC reached the floor
         return distance, duration, "voltage_cutoff"
-    if sv[L.S_BELOW_ROW] > 0:
+    if below > 0:
         soc_prev, soc_b = sv[L.S_BELOW_SOC_PREV], sv[L.S_BELOW_SOC]
         d_prev, d_b = sv[L.S_BELOW_DIST_PREV], sv[L.S_BELOW_DIST]
         t_prev, t_b = sv[L.S_BELOW_TIME_PREV], sv[L.S_BELOW_TIME]
