@@ -476,3 +476,41 @@ def test_lanes_follow_a_changing_ambient_and_elevation(jit):
                 np.testing.assert_allclose(
                     got, expected[name], rtol=1e-12, atol=1e-12, err_msg=f"{ambient} {name}"
                 )
+
+
+def test_lanes_histories_of_lean_and_cabin_blocks_equal_runs_in_plain_python():
+    """Histories in lock-step (plain Python, no compile: the compiled versions are the deep
+    profile's) against the per-run kernel to the bit: a lean block (no BTMS, no response, no
+    cabin: its kernel leaves the BTMS, response and cabin rows to ``batch._histories``), a
+    block without the cabin but with every response, and a cabin block with runs of every
+    kind, on a drive that stops and starts, part-filled blocks and runs that end early."""
+    from evtherm.batch import lane_blocks
+    from evtherm.engine.lanes import block_variants
+
+    leaf = base_params()
+    lean_set = leaf.with_values({"battery.voltage_curve": TABLE, "battery.resistance_ohm": 0.1})
+    responsive = leaf.with_values(RESPONSES)
+    cabin = leaf.with_values({**CABIN, "thermal.ambient_C": -12.0})
+    lanes = core.LANES
+    which = np.r_[np.zeros(lanes + 3, dtype=np.int64), np.ones(lanes, dtype=np.int64),
+                  np.arange(lanes + 5) % 3]  # fmt: skip
+    packed = pack_params([lean_set, responsive, cabin]).take(which)
+    drive = segments([(0, 60, 12), (60, 60, 20), (60, 0, 9), (0, 0, 6), (0, 45, 10)], name="stops")
+    drives = pack_drives([drive])
+    soc0 = np.where(np.arange(which.size) % 4 == 1, 10.2, 85.0)  # some stop at the floor
+    options = dict(outputs="full", soc0_pct=soc0, t0_C=18.0, jit=False)
+    got = _run(packed, drives, layout="lanes", **options)
+    want = _run(packed, drives, layout="runs", **options)
+    assert_identical(got, want)
+    assert (got.rows < len(drive)).any() and (got.rows == len(drive)).any()
+    # the blocks are lean, responsive without the cabin, and with the cabin
+    blocks, _ = lane_blocks(np.zeros(which.size, dtype=np.int64), 1)
+    lean, _, _, with_cabin = block_variants(
+        blocks, np.arange(which.size), np.full(which.size, np.nan), packed.scalars,
+        packed.vehicle, packed.ocv_bounds, True,
+    )  # fmt: skip
+    assert lean[0] and not lean[2] and with_cabin[-1] and not with_cabin[0]
+    r = 0  # a lean run: the rows its block did not write hold their constants
+    assert (got.histories["btms_mode"][r, : got.rows[r]] == 0).all()
+    assert (got.histories["resistance_factor"][r, : got.rows[r]] == 1.0).all()
+    assert np.isnan(got.histories["cabin_C"][r]).all()

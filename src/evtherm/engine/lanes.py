@@ -806,32 +806,32 @@ def lanes_block(
                     rows_out[O_CHARGE, j] = w[L_ROW_CHARGE + k]
                     rows_out[O_ENERGY, j] = w[L_ROW_ENERGY + k]
                     rows_out[O_DISTANCE, j] = distance_km
-                    rows_out[O_BTMS_HEAT, j] = w[L_BTMS_HEAT + k]
-                    rows_out[O_BTMS_ELEC, j] = w[L_BTMS_ELEC + k]
-                    rows_out[O_MODE, j] = w[L_MODE + k]
                     rows_out[O_ETA, j] = w[L_ETA + k]
                     rows_out[O_FORCE, j] = w[L_FORCE + k]
-                    rows_out[O_R_FACTOR, j] = w[L_R_FACTOR + k]
-                    rows_out[O_AIR_DENSITY, j] = w[L_RHO + k]
-                    rows_out[O_LIMIT, j] = w[L_LIMIT + k]
+                    # a lean block's runs have neither a BTMS that can switch on nor a
+                    # response (layout.CONSTANT_ROWS "general", "responsive"), a block
+                    # without the cabin no cabin: those rows are constants, filled in by the
+                    # caller (batch._histories), as the one-run loop leaves them (ROWS_VARYING)
+                    if not lean:
+                        rows_out[O_BTMS_HEAT, j] = w[L_BTMS_HEAT + k]
+                        rows_out[O_BTMS_ELEC, j] = w[L_BTMS_ELEC + k]
+                        rows_out[O_MODE, j] = w[L_MODE + k]
+                        rows_out[O_R_FACTOR, j] = w[L_R_FACTOR + k]
+                        rows_out[O_AIR_DENSITY, j] = w[L_RHO + k]
+                        rows_out[O_LIMIT, j] = w[L_LIMIT + k]
                     if cabin:
                         rows_out[O_CABIN, j] = w[L_ROW_CABIN + k]
                         rows_out[O_HVAC_ELEC, j] = w[L_HVAC_ELEC + k]
                         rows_out[O_HEAT_TO_PACK, j] = w[L_HEAT_TO_PACK + k]
                         rows_out[O_HVAC_HEAT, j] = w[L_HVAC_HEAT + k]
-                    else:
-                        rows_out[O_CABIN, j] = math.nan
-                        rows_out[O_HVAC_ELEC, j] = 0.0
-                        rows_out[O_HEAT_TO_PACK, j] = 0.0
-                        rows_out[O_HVAC_HEAT, j] = 0.0
-                    if cabin >= CABIN_LOOP:
-                        rows_out[O_LOOP, j] = w[L_ROW_LOOP + k]
-                    else:
-                        rows_out[O_LOOP, j] = math.nan
-                    if cabin == CABIN_NODES:
-                        rows_out[O_INTERIOR, j] = w[L_ROW_INTERIOR + k]
-                    else:
-                        rows_out[O_INTERIOR, j] = math.nan
+                        if cabin >= CABIN_LOOP:
+                            rows_out[O_LOOP, j] = w[L_ROW_LOOP + k]
+                        else:
+                            rows_out[O_LOOP, j] = math.nan
+                        if cabin == CABIN_NODES:
+                            rows_out[O_INTERIOR, j] = w[L_ROW_INTERIOR + k]
+                        else:
+                            rows_out[O_INTERIOR, j] = math.nan
         if n_active == 0:
             break
         distance_km = distance_step(distance_km, speed_all_d[j], dt)
@@ -957,9 +957,10 @@ def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all,
     ``lean``: no lane can switch its BTMS on, every lane has the physical force form, takes
     its ambient from the same place and has every response to temperature and load off
     (:func:`.step.responsive_terms`, the predicate of the run constants); ``resistive``: some
-    lane has ``R > 0``; ``table``: some lane has a voltage table. Histories take the general
-    version (storing them costs more than the step), and a table implies ``resistive`` (which
-    handles R = 0 lanes exactly), so a batch needs at most 7 versions, usually one.
+    lane has ``R > 0``; ``table``: some lane has a voltage table. Histories take the version
+    with the resistance and the table, lean or not (storing them costs more than the step; the
+    lean one stores only the rows that vary in its runs), and a table implies ``resistive``
+    (which handles R = 0 lanes exactly), so a batch needs at most 7 versions, usually one.
     ``cabin``: some lane has its cabin on (issue 12, ``CABIN_ON``; ``CABIN_LOOP`` when some
     lane has its heater loop too, ``CABIN_NODES`` when some lane has the cabin's interior
     mass); such a block takes the general version (not lean,
@@ -985,7 +986,9 @@ def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all,
     )
     cabin = np.where(loop_on, CABIN_LOOP, np.where(cabin_on, CABIN_ON, CABIN_NONE))
     cabin = np.where(interior_on, CABIN_NODES, cabin)
-    if history:
-        return np.zeros_like(lean), np.ones_like(lean), np.ones_like(lean), cabin
     general = cabin_on ^ True
+    if history:
+        # lean or general, each with the resistance and the table: two versions, the lean one
+        # storing the ten rows that vary in its runs, not twenty-two
+        return lean & general, np.ones_like(lean), np.ones_like(lean), cabin
     return lean & general, resistive | table | cabin_on, table | cabin_on, cabin
