@@ -125,6 +125,9 @@ GROUP_TESTS = {
     # its tables, the summary's guard on the columns
     "packing": ["tests/test_responses_run.py", "tests/test_online.py", "tests/test_batch.py",
                 "tests/test_reliability.py"],
+    # the lanes' histories (session 8): the rows a block stores by its version, lean blocks
+    # with histories; the filling of rows zero-read by a grade file
+    "histories": ["tests/test_batch_lanes.py", "tests/test_robustness.py"],
 }  # fmt: skip
 
 MUTANTS = [
@@ -851,6 +854,22 @@ MUTANTS = [
       "    resistive = c[K_R_BATT] != 0.0\n",
       "    resistive = c[K_R_BATT] == 0.0\n",
       "the one-run loop skips the current's root for a pack with a resistance"),
+    m("H01", "histories", LANES,
+      "                    if not lean:\n                        rows_out[O_BTMS_HEAT, j]",
+      "                    if False:\n                        rows_out[O_BTMS_HEAT, j]",
+      "lanes' histories: no block stores its BTMS and response rows"),
+    m("H02", "histories", LANES,
+      "                    if cabin:\n                        rows_out[O_CABIN, j]",
+      "                    if False:\n                        rows_out[O_CABIN, j]",
+      "lanes' histories: no block stores its cabin rows"),
+    m("H03", "histories", LANES,
+      "        return lean & general, np.ones_like(lean), np.ones_like(lean), cabin\n",
+      "        return general, np.ones_like(lean), np.ones_like(lean), cabin\n",
+      "lanes' histories: every block without the cabin takes the lean step"),
+    m("H04", "histories", "src/evtherm/cycles.py",
+      "    if grade is not None and not np.count_nonzero(grade):\n",
+      "    if grade is not None and not np.count_nonzero(grade - grade[0]):\n",
+      "a file's constant grade column read as no grade"),
     m("P01", "packing", BATCH,
       "        bounds[:, 0], bounds[:, 1] = 0, first.size\n",
       "        bounds[:, 0], bounds[:, 1] = 0, first.size - 1\n",

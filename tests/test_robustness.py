@@ -278,8 +278,8 @@ def test_toml_module_is_stdlib():
 
 def test_a_grade_column_of_zeros_reads_as_no_grade_and_a_hill_is_kept(tmp_path):
     """FASTSim's cycle files carry a grade column of zeros: it reads as no grade (as the FASTSim
-    resources do), with the results of the same file without the column; one non-zero grade
-    keeps the whole channel, and it changes the energy."""
+    resources do), with the results of the same file without the column; one non-zero grade,
+    or a constant one, keeps the whole channel, and it changes the energy."""
     t = np.arange(0.0, 200.0)
     v = np.clip(np.sin(t / 30.0) * 15.0, 0.0, None)
     flat, hill, bare = tmp_path / "flat.csv", tmp_path / "hill.csv", tmp_path / "bare.csv"
@@ -300,3 +300,9 @@ def test_a_grade_column_of_zeros_reads_as_no_grade_and_a_hill_is_kept(tmp_path):
     e_flat = simulate(read_cycle_file(flat), BASE).summary["energy_kWh"]
     assert e_flat == simulate(read_cycle_file(bare), BASE).summary["energy_kWh"]
     assert simulate(read_cycle_file(hill), BASE).summary["energy_kWh"] > e_flat
+    # a constant non-zero grade is a hill throughout, not a flat road
+    uphill = tmp_path / "uphill.csv"
+    lines = [f"{a:.1f},{b:.6f},0.03" for a, b in zip(t, v, strict=True)]
+    uphill.write_text("time_seconds,speed_meters_per_second,grade\n" + "\n".join(lines) + "\n")
+    assert (read_cycle_file(uphill).grade == 0.03).all()
+    assert simulate(read_cycle_file(uphill), BASE).summary["energy_kWh"] > e_flat
