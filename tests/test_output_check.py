@@ -90,7 +90,7 @@ def test_filled_rows_equal_the_rows_the_loop_writes(case, monkeypatch):
     every = simulate(cycle, params, jit=True, **options)
     # the rows the check leaves out hold one value through the run (a constant, or the NaN of
     # a cabin or loop the run does not have): nothing that varies escapes the check
-    out = every._build.out
+    out = every._build[0]  # the loop's output rows (simulate's _ColumnBuilder arguments)
     heat = cycle.heat_W is not None
     written = simulation._written_rows(params, simulation.params_parts(params), heat)
     for k in sorted(set(range(L.N_OUTPUTS)) - set(written.tolist())):

@@ -66,7 +66,8 @@ class Result:
     def arrays(self) -> dict[str, np.ndarray]:
         """Every output as a NumPy array, by column name (built on first access)."""
         if self._arrays is None:
-            self._arrays = self._build()
+            # the loop's rows and what the columns need (simulate's _ColumnBuilder arguments)
+            self._arrays = _ColumnBuilder(*self._build)()
             self._build = None
         return self._arrays
 
@@ -275,9 +276,12 @@ def simulate(
     ):  # fmt: skip
         # a drive without channels: the same loop in half the arguments, and the magnitude
         # of the rows it wrote in the same call (engine.loop.run_plain)
-        rows, status, infeasible_row, floor_row, total = engine_compile.kernel(
-            "run_plain", True, steps=n, version=plan.version
-        )(
+        run_plain = plan.plain_kernel
+        if run_plain is None:
+            run_plain = engine_compile.kernel("run_plain", True, steps=n, version=plan.version)
+            # kept once it is the loaded kernel itself (not its first call's wrapper)
+            plan.plain_kernel = engine_compile.loaded("run_plain", plan.version, run_plain)
+        rows, status, infeasible_row, floor_row, total = run_plain(
             time_s, speed, plan.motion, aux_current, ambient, plan.ocv, scalars, plan.vehicle,
             inputs[24], soc0, integrator_code, on_infeasible_code, inputs[28], out, _WRITE_ROWS,
             summary_vector, constants, written,
@@ -301,7 +305,8 @@ def simulate(
     warnings = list(meta["warnings"]) if meta and "warnings" in meta else []
     status_name = L.STATUS_NAMES[status]
     parts = plan.parts
-    build = _ColumnBuilder(
+    # the time series' inputs, its columns built on first access (Result.arrays)
+    build = (
         out, time_s, speed, ambient, params, parts, heat_stride != 0,
         float(constants[L.K_AIR_DENSITY]), plan.interval, compiled,
     )  # fmt: skip
@@ -317,7 +322,7 @@ def simulate(
     else:
         # something is not finite or not physical: the guard finds the first such row in any
         # column (derived ones included) and cuts the run before it
-        frame = build()
+        frame = _ColumnBuilder(*build)()
         status_name = guards.finish_run(frame, status_name, warnings, cycle.name)
         kept = len(frame["time_s"])
         if kept < rows:
@@ -400,7 +405,7 @@ class _Plan:
 
     __slots__ = ("scalars", "vehicle", "ocv", "version", "parts", "motion", "interval",
                  "ambient", "aux_current", "t0_C", "soc0_pct", "written", "written_heat",
-                 "hvac")  # fmt: skip
+                 "hvac", "plain_kernel")  # fmt: skip
 
 
 def _plan(params: Params) -> _Plan:
@@ -419,6 +424,7 @@ def _plan(params: Params) -> _Plan:
     plan.written = _written_rows(params, plan.parts, False)
     plan.written_heat = _written_rows(params, plan.parts, True)
     plan.hvac = bool(params.hvac.enabled)
+    plan.plain_kernel = None
     object.__setattr__(params, "_simulate_plan", plan)
     return plan
 
