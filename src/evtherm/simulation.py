@@ -280,7 +280,7 @@ def simulate(
         if run_plain is None:
             run_plain = engine_compile.kernel("run_plain", True, steps=n, version=plan.version)
             # kept once it is the loaded kernel itself (not its first call's wrapper)
-            plan.plain_kernel = engine_compile.loaded("run_plain", plan.version, run_plain)
+            plan.plain_kernel = engine_compile.loaded_kernel("run_plain", plan.version, run_plain)
         rows, status, infeasible_row, floor_row, total = run_plain(
             time_s, speed, plan.motion, aux_current, ambient, plan.ocv, scalars, plan.vehicle,
             inputs[24], soc0, integrator_code, on_infeasible_code, inputs[28], out, _WRITE_ROWS,

@@ -174,7 +174,7 @@ RUN_VERSIONED = ("run", "run_plain", "runs", "batch_run")
 FULL_VERSION = (True, True, True)
 
 
-def loaded(name: str, version, compiled):
+def loaded_kernel(name: str, version, compiled):
     """``compiled`` when it is the kernel :func:`kernel` now returns for ``name`` and
     ``version`` at once (compiled and loaded: a caller may keep it), else None."""
     return compiled if _loaded.get((name, version)) is compiled else None
