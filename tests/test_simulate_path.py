@@ -246,3 +246,27 @@ def test_runs_in_threads_equal_runs_one_after_the_other():
     with ThreadPoolExecutor(2) as pool:
         together = list(pool.map(lambda dp: simulate(dp[0], dp[1], jit=True).summary, pairs))
     assert together == alone
+
+
+def test_a_drive_from_read_only_arrays_runs_the_loop_already_compiled():
+    """pandas' copy-on-write hands out read-only arrays (``df["t"].to_numpy()``), which numba
+    types apart from writeable ones: a Cycle keeps writeable copies of such time and speed
+    arrays (the caller's left as they are), so that a measured drive runs the loop compiled for
+    the others instead of compiling it again (10-20 s), with the same results."""
+    pd = pytest.importorskip("pandas")
+    params = load_params("nissan-leaf-2013")
+    t = np.arange(0.0, 400.0)
+    frame = pd.DataFrame({"t": t, "v": np.clip(14.0 * np.sin(t / 40.0), 0.0, None)})
+    ro_t, ro_v = frame["t"].to_numpy(), frame["v"].to_numpy()
+    ro_t.flags.writeable = False  # as copy-on-write hands them out (pandas >= 3 does already)
+    ro_v.flags.writeable = False
+    want = simulate(Cycle(ro_t.copy(), ro_v.copy(), name="w"), params, jit=True).summary
+    kernel = engine_compile.kernel("run_plain", True, version=loop.params_version(params))
+    compiled = len(kernel.overloads)
+    cyc = Cycle(ro_t, ro_v, name="w")
+    assert cyc.time_s.flags.writeable and cyc.speed_mps.flags.writeable
+    assert not (ro_t.flags.writeable or ro_v.flags.writeable)
+    got = simulate(cyc, params, jit=True).summary
+    assert len(kernel.overloads) == compiled
+    assert got["energy_kWh"] == want["energy_kWh"]
+    assert got["temperature_final_C"] == want["temperature_final_C"]

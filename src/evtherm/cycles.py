@@ -111,8 +111,8 @@ class Cycle:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.time_s = np.asarray(self.time_s, dtype=float)
-        self.speed_mps = np.asarray(self.speed_mps, dtype=float)
+        self.time_s = _writeable(np.asarray(self.time_s, dtype=float))
+        self.speed_mps = _writeable(np.asarray(self.speed_mps, dtype=float))
         validate_trace(self.time_s, self.speed_mps, where=self.name)
         guards.check_cycle_channels(self, _CHANNELS)
 
@@ -127,6 +127,14 @@ class Cycle:
 
     def __len__(self) -> int:
         return int(self.time_s.size)
+
+
+def _writeable(x: np.ndarray) -> np.ndarray:
+    """``x``, or a copy of it when it is read-only (a column pandas' copy-on-write hands out by
+    ``to_numpy()``, a buffer): the compiled loop takes a read-only array as another type,
+    compiled again (10-20 s on first use) for the same run. The channels are copied anyway
+    (:func:`evtherm.guards.check_cycle_channels`)."""
+    return x if x.flags.writeable else x.copy()
 
 
 def validate_trace(time_s: np.ndarray, speed_mps: np.ndarray, where: str = "drive") -> None:
