@@ -270,3 +270,18 @@ def test_a_drive_from_read_only_arrays_runs_the_loop_already_compiled():
     assert len(kernel.overloads) == compiled
     assert got["energy_kWh"] == want["energy_kWh"]
     assert got["temperature_final_C"] == want["temperature_final_C"]
+
+
+def test_drives_with_a_grade_or_a_wind_share_one_compiled_loop():
+    """The grade's and the wind's channels are handed to the loop as new writeable arrays (a
+    broadcast of a full channel is a read-only view, which numba types apart): a drive with a
+    grade and one with a wind run the same compiled loop."""
+    params = load_params("nissan-leaf-2013")
+    t = np.arange(0.0, 300.0)
+    v = np.clip(12.0 * np.sin(t / 30.0), 0.0, None)
+    simulate(Cycle(t, v, grade=np.full(t.size, 0.01)), params, jit=True)
+    kernel = engine_compile.kernel("run", True, version=loop.params_version(params))
+    compiled = len(kernel.overloads)
+    simulate(Cycle(t, v, wind_mps=np.full(t.size, 3.0)), params, jit=True)
+    simulate(Cycle(t, v, grade=np.full(t.size, -0.02), wind_mps=np.ones(t.size)), params, jit=True)
+    assert len(kernel.overloads) == compiled

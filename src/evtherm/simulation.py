@@ -913,6 +913,10 @@ def _grade_channels(n: int, grade, wind, compiled: bool = True):
     sin_g, cos_g = slope(0.0 if grade is None else grade)
 
     def full(x):
-        return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), (n,)))
+        # a new writeable array (a broadcast view is read-only, which numba types apart: the
+        # loop would be compiled again for it)
+        out = np.empty(n)
+        out[:] = x
+        return out
 
     return full(sin_g), full(cos_g), full(0.0 if wind is None else wind), 1
