@@ -137,6 +137,12 @@ def _writeable(x: np.ndarray) -> np.ndarray:
     return x if x.flags.writeable else x.copy()
 
 
+def _road_grade(grade: np.ndarray) -> np.ndarray | None:
+    """A loaded grade column, or None for a flat road throughout (FASTSim's files and
+    resources carry a column of zeros): the runs then skip the grade channel's pass."""
+    return grade if np.count_nonzero(grade) else None
+
+
 def validate_trace(time_s: np.ndarray, speed_mps: np.ndarray, where: str = "drive") -> None:
     """Check a time/speed pair, raising an :class:`InputError` that names the row."""
     if time_s.ndim != 1 or speed_mps.shape != time_s.shape:
@@ -340,7 +346,7 @@ def _fastsim_cycle(key: str) -> Cycle | None:
         speed,
         name=key,
         description=f"{key.upper()} from fastsim {getattr(fastsim, '__version__', '')}",
-        grade=grade if np.any(grade) else None,
+        grade=_road_grade(grade),
     )
 
 
@@ -428,10 +434,7 @@ def read_cycle_file(path: str | Path) -> Cycle:
     time_s = column(time_key)
     speed = column(speed_key) * _SPEED_UNITS[speed_key]
     grade_key = next((c for c in columns if c in _GRADE_NAMES), None)
-    grade = column(grade_key) if grade_key else None
-    if grade is not None and not np.count_nonzero(grade):
-        grade = None  # a flat road throughout (FASTSim's files carry a column of zeros), as
-        # the FASTSim resources are read: the runs then skip the grade channel's checks
+    grade = _road_grade(column(grade_key)) if grade_key else None
     validate_trace(time_s, speed, where=str(path))  # the error names the file, not its stem
     try:
         cyc = Cycle(
