@@ -282,18 +282,18 @@ def test_a_grade_column_of_zeros_reads_as_no_grade_and_a_hill_is_kept(tmp_path):
     or a constant one, keeps the whole channel, and it changes the energy."""
     t = np.arange(0.0, 200.0)
     v = np.clip(np.sin(t / 30.0) * 15.0, 0.0, None)
-    flat, hill, bare = tmp_path / "flat.csv", tmp_path / "hill.csv", tmp_path / "bare.csv"
-    grade = np.zeros_like(t)
-    lines = [f"{a:.1f},{b:.6f},{c:g}" for a, b, c in zip(t, v, grade, strict=True)]
-    flat.write_text("time_seconds,speed_meters_per_second,grade\n" + "\n".join(lines) + "\n")
-    grade[50] = 0.02
-    lines = [f"{a:.1f},{b:.6f},{c:g}" for a, b, c in zip(t, v, grade, strict=True)]
-    hill.write_text("time_seconds,speed_meters_per_second,grade\n" + "\n".join(lines) + "\n")
-    bare.write_text(
-        "time_seconds,speed_meters_per_second\n"
-        + "\n".join(f"{a:.1f},{b:.6f}" for a, b in zip(t, v, strict=True))
-        + "\n"
-    )
+
+    def write(name, grade=None):
+        path = tmp_path / f"{name}.csv"
+        rows = zip(t, v, np.zeros_like(t) if grade is None else grade, strict=True)
+        body = [f"{a:.1f},{b:.6f}" + ("" if grade is None else f",{c:g}") for a, b, c in rows]
+        header = "time_seconds,speed_meters_per_second" + ("" if grade is None else ",grade")
+        path.write_text(header + "\n" + "\n".join(body) + "\n")
+        return path
+
+    hill_grade = np.zeros_like(t)
+    hill_grade[50] = 0.02
+    flat, hill, bare = write("flat", np.zeros_like(t)), write("hill", hill_grade), write("bare")
     assert read_cycle_file(flat).grade is None
     kept = read_cycle_file(hill).grade
     assert kept is not None and kept[50] == 0.02 and np.count_nonzero(kept) == 1
@@ -301,8 +301,6 @@ def test_a_grade_column_of_zeros_reads_as_no_grade_and_a_hill_is_kept(tmp_path):
     assert e_flat == simulate(read_cycle_file(bare), BASE).summary["energy_kWh"]
     assert simulate(read_cycle_file(hill), BASE).summary["energy_kWh"] > e_flat
     # a constant non-zero grade is a hill throughout, not a flat road
-    uphill = tmp_path / "uphill.csv"
-    lines = [f"{a:.1f},{b:.6f},0.03" for a, b in zip(t, v, strict=True)]
-    uphill.write_text("time_seconds,speed_meters_per_second,grade\n" + "\n".join(lines) + "\n")
+    uphill = write("uphill", np.full_like(t, 0.03))
     assert (read_cycle_file(uphill).grade == 0.03).all()
     assert simulate(read_cycle_file(uphill), BASE).summary["energy_kWh"] > e_flat
