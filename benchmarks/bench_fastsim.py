@@ -13,6 +13,7 @@ iteration, for CI; without fastsim installed only the evtherm side runs).
 
 from __future__ import annotations
 
+import statistics
 import sys
 import tempfile
 from pathlib import Path
@@ -126,6 +127,38 @@ def fastsim_timing(cycle_path: Path, repeats: int):
     return median_time(run, repeats, setup=setup, warmup=1), f"fastsim {fsim.__version__}"
 
 
+def interleaved_ratio(cycle_path: Path, cycle, params, rounds: int, calls: int):
+    """The ratio measured in ``rounds`` pairs taken a few milliseconds apart: in each round,
+    FastSim's median of 3 runs and ``simulate().summary``'s median of ``calls`` calls (after
+    as many warm-up calls). The host's load drifts over seconds on this shared virtual
+    machine (the same line moves 1.5x between runs a minute apart), so the two medians of
+    :func:`fastsim_timing` and :func:`evtherm_timings`, taken a second apart, move apart
+    with it; a pair's ratio does not. Returns ``(median ratio, min, max, median FastSim,
+    median evtherm)`` over the rounds, or None without fastsim."""
+    try:
+        import fastsim as fsim
+    except ImportError:
+        return None
+    from evtherm import simulate
+
+    veh = fsim.Vehicle.from_file(str(LEAF_YAML))
+    cyc = fsim.Cycle.from_file(str(cycle_path))
+    box = {}
+
+    def setup():
+        box["sd"] = fsim.SimDrive(veh, cyc)
+
+    ratios, theirs, ours = [], [], []
+    for _ in range(rounds):
+        baseline = median_time(lambda: box["sd"].run(), 5, setup=setup, warmup=3)
+        mine = median_time(lambda: simulate(cycle, params).summary, calls, warmup=calls)
+        ratios.append(baseline / mine)
+        theirs.append(baseline)
+        ours.append(mine)
+    med = statistics.median
+    return med(ratios), min(ratios), max(ratios), med(theirs), med(ours)
+
+
 def evtherm_timings(cycle, params, repeats: int) -> dict:
     from evtherm import simulate
     from evtherm.batch import run_arrays
@@ -187,6 +220,15 @@ def main() -> int:
     if baseline is not None:
         line += f"; >= 750x SimDrive.run(): {'met' if baseline / sim >= 750 else 'MISSED'}"
     print(line)
+    pairs = None if smoke else interleaved_ratio(CYCLES_DIR / "udds.csv", udds, params, 11, 201)
+    if pairs is not None:
+        ratio, low, high, theirs, ours = pairs
+        print(
+            f"  interleaved, 11 rounds (FastSim median of 5 runs, then simulate() median of 201 "
+            f"calls): FastSim {fmt_time(theirs)}, simulate() {fmt_time(ours)}, ratio median "
+            f"{ratio:.0f}x (rounds {low:.0f}-{high:.0f}x); >= 750x: "
+            f"{'met' if ratio >= 750 else 'MISSED'}"
+        )
     preset = preset_timing(udds, repeats * 3)
     print(
         f"  evtherm simulate(), default preset nissan-leaf-2013 (every issue-11 term on): "
