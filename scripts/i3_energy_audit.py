@@ -21,7 +21,12 @@ loader only where said), and prints the tables of docs/validation.md ("The i3 en
    error of that road load alone: the part of a from-speed prediction no powertrain or
    battery model can remove (wind, payload, road surface, the grade between the logged
    elevation points);
-5. the electrical side: ``P_b - P_hvac`` against ``P_m`` (one linear fit), each trip's error.
+5. the electrical side: ``P_b - P_hvac`` against ``P_m`` (one linear fit), each trip's error;
+6. TripB13 against the other winter trips, channel by channel;
+7. the cold road load against the time into the trip: the excess rolling resistance of the
+   winter trips over the summer road load in 5-minute bins, then a warm-up of the cold term
+   (a tyre and drivetrain warming over the distance driven, from a cold soak) fitted on the
+   winter fit trips against the constant cold term of item 4 on the validation trips.
 """
 
 from __future__ import annotations
@@ -138,6 +143,37 @@ def fit_road(trips: dict, names: list[str], with_cold: bool) -> np.ndarray:
         x0, lo, hi = x0 + [0.0], lo + [0.0], hi + [0.1]
     res = least_squares(residuals, x0, bounds=(lo, hi))
     return res.x if with_cold else np.array([*res.x, 0.0])
+
+
+def warm_road_power(q, x, one: dict) -> np.ndarray:
+    """:func:`road_power` of the summer road load ``x`` with a rolling resistance in the cold
+    that fades as the car warms up: ``mu (1 + k max(0, 25 C - T_amb) (f + (1 - f) exp(-s/s0)))``,
+    ``s`` the distance driven since the start; ``q = (k [1/K], f, s0 [km])``."""
+    k, f, s0 = q
+    mu, _, mass, _ = x
+    v = one["v"]
+    s = np.concatenate([[0.0], np.cumsum(v[:-1])])
+    fade = f + (1.0 - f) * np.exp(-s / (1000.0 * s0))
+    cold = np.maximum(0.0, 1.0 + k * np.maximum(0.0, 25.0 - one["amb"]) * fade)
+    hyp = np.sqrt(1.0 + one["grade"] ** 2)
+    rolling = np.where(v > 0, mass * G * mu / hyp, 0.0) * v
+    return road_power([*x[:3], 0.0], one) + rolling * (cold - 1.0)
+
+
+def fit_warm(trips: dict, names: list[str], x) -> np.ndarray:
+    """:func:`warm_road_power`'s ``q`` fitted to ``P_m`` on ``names`` as :func:`fit_road`."""
+
+    def residuals(q):
+        out = []
+        for n in names:
+            one = trips[n]["one"]
+            pw = warm_road_power(q, x, one)
+            out.append((pw - one["Pm"]) / 1000.0 / math.sqrt(pw.size))
+            e = (energy_Wh(pw) - energy_Wh(one["Pm"])) / energy_Wh(one["P"])
+            out.append([30.0 * e])
+        return np.concatenate(out)
+
+    return least_squares(residuals, [0.03, 0.3, 5.0], bounds=([0, 0, 0.1], [0.2, 1, 100])).x
 
 
 def summary(values: dict[str, float]) -> str:
@@ -336,6 +372,44 @@ def main(argv: list[str] | None = None) -> int:
             f"   {n[4:]}: {own[0]:4.0f}, {own[1]:.3f}, {own[2]:.3f}; {regen:.2f}; "
             f"{np.max(np.abs(z - line)):5.1f}; {repeated}; {pack0:.0f} / {raw['amb'][0]:.1f}"
         )
+
+    print("== 7. the cold road load against the time into the trip (session 9)")
+    # the motor power beyond the summer road load (item 4's x), as a rolling coefficient:
+    # sum(P_m - road) / sum(M g v) over the moving seconds of each bin, in % of mu
+    mu, mass = x[0], x[2]
+    edges = (0, 300, 600, 900, 1200, 1800)
+    spans = list(zip(edges, edges[1:], strict=False))
+    print("   excess rolling resistance over the summer road load [% of mu] in the minutes "
+          + ", ".join(f"{a // 60}-{b // 60}" for a, b in spans))  # fmt: skip
+
+    def bins(one):
+        extra, moving = one["Pm"] - road_power(x, one), one["v"] > 1.0
+        out = []
+        for lo, hi in spans:
+            m = moving & (one["t"] >= lo) & (one["t"] < hi)
+            out.append(100.0 * np.sum(extra[m]) / np.sum(mass * G * one["v"][m]) / mu
+                       if m.sum() >= 60 else math.nan)  # fmt: skip
+        return out
+
+    for title, key in (("summer", "TripA"), ("winter", "TripB")):
+        table = np.array([bins(tr["one"]) for n, tr in trips.items() if n.startswith(key)])
+        print(f"   {title} median over trips: "
+              + ", ".join(f"{np.nanmedian(c):+.0f}" for c in table.T))  # fmt: skip
+    for n in sorted(t for t in trips if t.startswith("TripB")):
+        print(f"     {n[4:]}: " + ", ".join("-" if math.isnan(b) else f"{b:+.0f}"
+                                            for b in bins(trips[n]["one"])))  # fmt: skip
+    q = fit_warm(trips, WINTER_FIT, x)
+    print(f"   warm-up fitted on the winter fit trips: k {q[0]:.4f} per K, {100 * q[1]:.0f} % of "
+          f"it left when warm, fading over s0 = {q[2]:.2f} km")  # fmt: skip
+    for title, names in (("winter fit", WINTER_FIT), ("winter validation", WINTER_VAL)):
+        warm = {n: 100.0 * (energy_Wh(warm_road_power(q, x, trips[n]["one"]))
+                            - energy_Wh(trips[n]["one"]["Pm"])) / energy_Wh(trips[n]["one"]["P"])
+                for n in names}  # fmt: skip
+        print(f"   {title}, warm-up: {summary(warm)}; "
+              + ", ".join(f"{n[4:]} {v:+.1f}" for n, v in warm.items()))  # fmt: skip
+        sub = {n: cold[n] for n in names}
+        print(f"   {title}, constant cold term (item 4): {summary(sub)}; "
+              + ", ".join(f"{n[4:]} {v:+.1f}" for n, v in sub.items()))  # fmt: skip
     return 0
 
 
