@@ -402,6 +402,32 @@ def test_lanes_with_cabins_equal_runs_to_the_bit(integrator):
                      _run(short, drives, layout="runs", **options))  # fmt: skip
 
 
+def test_lanes_histories_through_their_buffer_equal_runs_to_the_bit():
+    """A history-writing block buffers its rows for ``HISTORY_CHUNK`` steps and copies them to
+    the runs' rows (``engine.lanes.flush_rows``): on a drive of more than two buffers, runs that
+    stop at the SOC floor in the first, the second and the third buffer and one that finishes,
+    in a full block and a part-filled one, the histories equal the per-run kernel's to the bit
+    (the NaN after each run's end included). The i3 preset with its cabin and heater loop: the
+    lock-step version the cabin tests compile anyway."""
+    from evtherm import load_params
+    from evtherm.engine import lanes
+
+    chunk = lanes.HISTORY_CHUNK
+    t = np.arange(0.0, 2.6 * chunk)
+    cyc = Cycle(t, 18.0 + 8.0 * np.sin(t / 90.0), name="long")
+    i3 = load_params("bmw-i3-60ah").with_values({"hvac.enabled": 1.0})
+    n = core.LANES + 5
+    packed, drives = pack_params([i3]).take(np.zeros(n, dtype=np.int64)), pack_drives([cyc])
+    options = dict(outputs="full", soc0_pct=np.linspace(1.0, 40.0, n), t0_C=5.0, ambient_C=-5.0)
+    result = _run(packed, drives, layout="lanes", **options)
+    assert_identical(result, _run(packed, drives, layout="runs", **options))
+    rows = result.rows
+    assert (rows < chunk).any() and ((rows > chunk) & (rows < 2 * chunk)).any()
+    assert ((rows > 2 * chunk) & (rows < t.size)).any() and (rows == t.size).any()
+    assert np.isnan(result.histories["cabin_C"][0, rows[0] :]).all()
+    assert np.isfinite(result.histories["heater_loop_C"][-1]).all()
+
+
 @pytest.mark.parametrize("jit", [False, True])
 def test_lanes_take_the_limits_for_a_block_when_one_lane_needs_them(jit):
     """A block skips the BMS limits' roots at a step only when every active lane is within

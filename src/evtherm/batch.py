@@ -573,9 +573,10 @@ def _per_param(name: str, value, n: int) -> np.ndarray:
 #: ``layout="auto"`` runs the batch in lock-step only when its drives have this many runs each
 #: on average: a block computes all :data:`LANES` lanes whatever its runs, so a block of a few
 #: runs costs more than running them one loop each (and a small batch then does not compile the
-#: lock-step kernel). Full histories take the per-run kernel too: it writes each run's rows
-#: contiguously, the lanes scatter them (23 against 15-17 M vehicle-steps/s; measured:
-#: benchmarks/bench_batch.py, docs/performance.md).
+#: lock-step kernel). Full histories go to the lanes as well since the lanes buffer their rows
+#: and copy them out in whole cache lines (engine.lanes.HISTORY_CHUNK): as fast as the per-run
+#: kernel at constant voltage and faster with the curve, every term or the cabin (4096 UDDS
+#: runs: 164 against 185-237 ms with the curve; docs/performance.md, "Session 9").
 AUTO_LANES_MIN_RUNS = 16
 #: ``layout="auto"``: while a process has run at most this many vehicle-steps in all run after
 #: run (this batch's included), a batch whose batch kernel is neither compiled nor in the disk
@@ -744,7 +745,7 @@ def _run(
     auto = layout == "auto"
     if auto:
         many = n_runs >= AUTO_LANES_MIN_RUNS * (offsets.size - 1)
-        layout = "lanes" if many and not full else "runs"
+        layout = "lanes" if many else "runs"
     calls = []
     if layout == "lanes":
         block_runs, block_drive = lane_blocks(kernel_drive, offsets.size - 1)

@@ -68,6 +68,7 @@ HELPERS: dict[str, tuple[str, ...]] = {
         "load_segment",
         "same_input",
         "load_ambient",
+        "flush_rows",
         "lanes_block",
     ),
     "evtherm.engine.online": ("_advance_state", "_row_into"),

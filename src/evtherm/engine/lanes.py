@@ -18,6 +18,7 @@ import numpy as np
 
 from ..constants import PHI_SERIES_LIMIT
 from .layout import (
+    CONSTANT_ROWS,
     INTEGRATOR_EXACT,
     K_AIR_DENSITY,
     K_CAB_INITIAL,
@@ -37,6 +38,7 @@ from .layout import (
     LIMIT_TRACE_MISS,
     MODE_OFF,
     N_CONSTANTS,
+    N_OUTPUTS,
     O_AIR_DENSITY,
     O_BTMS_ELEC,
     O_BTMS_HEAT,
@@ -155,6 +157,24 @@ def literally(value):
 #: 1.2-1.6x faster per lane-step, 32 lanes between, 8 lanes slower (the block's work per step
 #: outside the lanes' loops; docs/performance.md, "Session 6").
 LANES = 16
+
+#: Steps of a block's history buffer. A history-writing block stores each step's rows of its
+#: 16 lanes into this buffer (``lanes_block``'s ``hist[row, lane, step]``, in cache) and copies
+#: them to the runs' rows every ``HISTORY_CHUNK`` steps (:func:`flush_rows`, whole cache lines
+#: in order): stored straight into the runs' rows, 16 lanes x 10-22 rows are as many write
+#: streams, which stall on memory (docs/performance.md, "Session 9": 172 against 101 ms for
+#: 4096 runs of UDDS in a model of the stores alone). Not a power of two: a row stride of
+#: 2^k bytes maps the lanes' rows onto the same cache sets (1024 steps: 176 ms, 1032: 85 ms).
+HISTORY_CHUNK = 1032
+
+#: Which lanes store an output row: 0 every block, 1 a block that is not lean (the rows
+#: constant without the BTMS thermostat and the responses), 2 a block with the cabin
+#: (layout.CONSTANT_ROWS: the rows the caller fills in for runs without those parts).
+ROW_GROUP = np.zeros(N_OUTPUTS, dtype=np.int64)
+for _part, _rows in CONSTANT_ROWS.items():
+    for _row, _value in _rows:
+        ROW_GROUP[_row] = 2 if _part == "cabin" else 1
+del _part, _rows, _row, _value
 
 #: Rows of a block's working array, flat: lane ``k`` of row ``L_X`` is ``w[L_X + k]`` (the
 #: constants are row offsets, multiples of ``LANES``, so that LLVM sees constant distances
@@ -627,6 +647,27 @@ def load_segment(w, k, ocv_all, offset, n):
     w[L_RSOC_HIGH + k] = high
 
 
+def flush_rows(out, hist, lane_runs, wrote, j0, m, lean, cabin):
+    """Copy the buffered steps ``[j0, j0 + m)`` of a history block (``hist[row, lane, step -
+    j0]``, :data:`HISTORY_CHUNK`) to its runs' rows ``out[row, run, step]``: for each lane with
+    a run, the steps it wrote (``wrote[k]``: one past its last written step; a run writes its
+    rows from the first step on until it stops), the rows a block of the version stores
+    (:data:`ROW_GROUP`)."""
+    for k in range(LANES):
+        r = lane_runs[k]
+        stop = min(wrote[k], j0 + m)
+        if r < 0 or stop <= j0:
+            continue
+        span = stop - j0
+        for row in range(N_OUTPUTS):
+            group = ROW_GROUP[row]
+            if group == 0 or (group == 1 and not lean) or (group == 2 and cabin != 0):
+                dst = out[row, r]
+                src = hist[row, k]
+                for q in range(span):
+                    dst[j0 + q] = src[q]
+
+
 def lanes_block(
     lane_runs, drive, drive_offsets, time_all, speed_all, accel_all, sin_grade_all,
     cos_grade_all, wind_all, power_all, ambient_all, pressure_all, measured_all, btms_all,
@@ -747,6 +788,10 @@ def lanes_block(
     cabin_dt = math.nan  # the step of the lanes' cabin phi (L_CAB_PHI)
     ambient_prev = math.nan  # the inputs of the lanes' L_AMB_* rows
     pressure_prev = math.nan
+    # the history's buffer (flush_rows) and each lane's rows written so far
+    hist = np.empty((N_OUTPUTS, LANES, HISTORY_CHUNK) if write_rows else (1, 1, 1))
+    wrote = np.zeros(LANES, dtype=np.int64)
+    j0 = 0
     for j in range(n):
         distance[j] = distance_km
         if n_segment > 0:
@@ -795,46 +840,53 @@ def lanes_block(
                         w[L_ROW_TEMPERATURE + k], w[L_TAU + k], eta, dt, phi(x)
                     )
         if write_rows:
+            jj = j - j0
             for k in range(LANES):
                 if w[L_WROTE + k] != 0.0:
-                    rows_out = out[:, lane_runs[k], :]
-                    rows_out[O_CURRENT, j] = w[L_CURRENT + k]
-                    rows_out[O_VOLTAGE, j] = w[L_VOLTAGE + k]
-                    rows_out[O_OCV, j] = w[L_OCV + k]
-                    rows_out[O_TEMPERATURE, j] = w[L_ROW_TEMPERATURE + k]
-                    rows_out[O_SOC, j] = w[L_SOC_PREV + k]
-                    rows_out[O_CHARGE, j] = w[L_ROW_CHARGE + k]
-                    rows_out[O_ENERGY, j] = w[L_ROW_ENERGY + k]
-                    rows_out[O_DISTANCE, j] = distance_km
-                    rows_out[O_ETA, j] = w[L_ETA + k]
-                    rows_out[O_FORCE, j] = w[L_FORCE + k]
+                    wrote[k] = j + 1
+                    hist[O_CURRENT, k, jj] = w[L_CURRENT + k]
+                    hist[O_VOLTAGE, k, jj] = w[L_VOLTAGE + k]
+                    hist[O_OCV, k, jj] = w[L_OCV + k]
+                    hist[O_TEMPERATURE, k, jj] = w[L_ROW_TEMPERATURE + k]
+                    hist[O_SOC, k, jj] = w[L_SOC_PREV + k]
+                    hist[O_CHARGE, k, jj] = w[L_ROW_CHARGE + k]
+                    hist[O_ENERGY, k, jj] = w[L_ROW_ENERGY + k]
+                    hist[O_DISTANCE, k, jj] = distance_km
+                    hist[O_ETA, k, jj] = w[L_ETA + k]
+                    hist[O_FORCE, k, jj] = w[L_FORCE + k]
                     # a lean block's runs have neither a BTMS that can switch on nor a
                     # response (layout.CONSTANT_ROWS "general", "responsive"), a block
                     # without the cabin no cabin: those rows are constants, filled in by the
                     # caller (batch._histories), as the one-run loop leaves them (ROWS_VARYING)
                     if not lean:
-                        rows_out[O_BTMS_HEAT, j] = w[L_BTMS_HEAT + k]
-                        rows_out[O_BTMS_ELEC, j] = w[L_BTMS_ELEC + k]
-                        rows_out[O_MODE, j] = w[L_MODE + k]
-                        rows_out[O_R_FACTOR, j] = w[L_R_FACTOR + k]
-                        rows_out[O_AIR_DENSITY, j] = w[L_RHO + k]
-                        rows_out[O_LIMIT, j] = w[L_LIMIT + k]
+                        hist[O_BTMS_HEAT, k, jj] = w[L_BTMS_HEAT + k]
+                        hist[O_BTMS_ELEC, k, jj] = w[L_BTMS_ELEC + k]
+                        hist[O_MODE, k, jj] = w[L_MODE + k]
+                        hist[O_R_FACTOR, k, jj] = w[L_R_FACTOR + k]
+                        hist[O_AIR_DENSITY, k, jj] = w[L_RHO + k]
+                        hist[O_LIMIT, k, jj] = w[L_LIMIT + k]
                     if cabin:
-                        rows_out[O_CABIN, j] = w[L_ROW_CABIN + k]
-                        rows_out[O_HVAC_ELEC, j] = w[L_HVAC_ELEC + k]
-                        rows_out[O_HEAT_TO_PACK, j] = w[L_HEAT_TO_PACK + k]
-                        rows_out[O_HVAC_HEAT, j] = w[L_HVAC_HEAT + k]
+                        hist[O_CABIN, k, jj] = w[L_ROW_CABIN + k]
+                        hist[O_HVAC_ELEC, k, jj] = w[L_HVAC_ELEC + k]
+                        hist[O_HEAT_TO_PACK, k, jj] = w[L_HEAT_TO_PACK + k]
+                        hist[O_HVAC_HEAT, k, jj] = w[L_HVAC_HEAT + k]
                         if cabin >= CABIN_LOOP:
-                            rows_out[O_LOOP, j] = w[L_ROW_LOOP + k]
+                            hist[O_LOOP, k, jj] = w[L_ROW_LOOP + k]
                         else:
-                            rows_out[O_LOOP, j] = math.nan
+                            hist[O_LOOP, k, jj] = math.nan
                         if cabin == CABIN_NODES:
-                            rows_out[O_INTERIOR, j] = w[L_ROW_INTERIOR + k]
+                            hist[O_INTERIOR, k, jj] = w[L_ROW_INTERIOR + k]
                         else:
-                            rows_out[O_INTERIOR, j] = math.nan
+                            hist[O_INTERIOR, k, jj] = math.nan
+            if jj == HISTORY_CHUNK - 1:
+                flush_rows(out, hist, lane_runs, wrote, j0, HISTORY_CHUNK, lean, cabin)
+                j0 = j + 1
         if n_active == 0:
             break
         distance_km = distance_step(distance_km, speed_all_d[j], dt)
+    if write_rows:
+        # before the runs redone by the one-run loop below write their own rows
+        flush_rows(out, hist, lane_runs, wrote, j0, HISTORY_CHUNK, lean, cabin)
 
     for k in range(LANES):
         r = lane_runs[k]
