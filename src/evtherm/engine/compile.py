@@ -69,6 +69,7 @@ HELPERS: dict[str, tuple[str, ...]] = {
         "same_input",
         "load_ambient",
         "flush_rows",
+        "copy_steps",
         "lanes_block",
     ),
     "evtherm.engine.online": ("_advance_state", "_row_into"),

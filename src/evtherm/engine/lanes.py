@@ -658,14 +658,16 @@ def flush_rows(out, hist, lane_runs, wrote, j0, m, lean, cabin):
         stop = min(wrote[k], j0 + m)
         if r < 0 or stop <= j0:
             continue
-        span = stop - j0
         for row in range(N_OUTPUTS):
             group = ROW_GROUP[row]
             if group == 0 or (group == 1 and not lean) or (group == 2 and cabin != 0):
-                dst = out[row, r]
-                src = hist[row, k]
-                for q in range(span):
-                    dst[j0 + q] = src[q]
+                copy_steps(out[row, r], hist[row, k], j0, stop - j0)
+
+
+def copy_steps(dst, src, j0, span):
+    """``dst[j0 : j0 + span] = src[:span]`` (:func:`flush_rows`' copy, compiled once)."""
+    for q in range(span):
+        dst[j0 + q] = src[q]
 
 
 def lanes_block(
