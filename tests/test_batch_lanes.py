@@ -428,6 +428,31 @@ def test_lanes_histories_through_their_buffer_equal_runs_to_the_bit():
     assert np.isfinite(result.histories["heater_loop_C"][-1]).all()
 
 
+def test_lanes_histories_take_each_drive_s_distance_row():
+    """The lanes leave the distance row, the same for every run of a drive, to the batch
+    (``engine.arrays.distance_rows``): with sets in both motion conventions (the drives laid out
+    twice) on two drives, and for one drive that every run finishes (a read-only broadcast),
+    the histories equal the per-run kernel's to the bit."""
+    from evtherm import load_params
+
+    i3 = load_params("bmw-i3-60ah").with_values({"hvac.enabled": 1.0})
+    conventions = [i3.with_values({"vehicle.interval_speed": float(k % 2)}) for k in range(20)]
+    drives = pack_drives([hilly(), sinusoid(duration_s=900.0)])
+    options = dict(outputs="full", t0_C=5.0, ambient_C=-5.0)
+    packed = pack_params(conventions)
+    lanes = _run(packed, drives, layout="lanes", **options)
+    assert_identical(lanes, _run(packed, drives, layout="runs", **options))
+    first, second = lanes.histories["distance_km"][0], lanes.histories["distance_km"][1]
+    assert first[-1] != second[-1]  # the two conventions' rows differ
+    drive = sinusoid(duration_s=900.0)
+    one = pack_drives([drive])
+    masses = pack_params([i3.with_values({"vehicle.mass_kg": 1300.0 + 10 * k}) for k in range(20)])
+    lanes = _run(masses, one, layout="lanes", **options)
+    assert (lanes.rows == len(drive)).all()
+    assert lanes.histories["distance_km"].strides[0] == 0  # one row for every run
+    assert_identical(lanes, _run(masses, one, layout="runs", **options))
+
+
 @pytest.mark.parametrize("jit", [False, True])
 def test_lanes_take_the_limits_for_a_block_when_one_lane_needs_them(jit):
     """A block skips the BMS limits' roots at a step only when every active lane is within

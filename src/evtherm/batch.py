@@ -45,6 +45,7 @@ from . import guards
 from .cycles import Cycle, load_cycle
 from .engine import compile as engine_compile
 from .engine import layout as core
+from .engine.arrays import distance_rows
 from .engine.lanes import LANES, block_variants
 from .engine.layout import FAST_KEYS, STATUS_NAMES, ocv_table, option_codes, pack_scalars
 from .engine.layout import pack_vehicle as vehicle_vector
@@ -800,24 +801,48 @@ def _run(
     rows = raw[:, core.S_ROWS].astype(np.int64)
     histories = None
     if full:
-        histories = _histories(out, rows, max_steps, packed, run_param)
+        # the lanes leave the distance row, the same for every run of a drive, to the drive
+        distance = None
+        if layout == "lanes":
+            time_all, speed_all = drive_arrays[0], drive_arrays[1]
+            distance = (
+                kernel_drive,
+                [
+                    distance_rows(time_all[a:b], speed_all[a:b])
+                    for a, b in zip(offsets[:-1], offsets[1:], strict=True)
+                ],
+            )
+        histories = _histories(out, rows, max_steps, packed, run_param, distance)
     return BatchResult(
         frame, histories, rows, drives, run_param, run_drive, raw, packed.interval_speed[run_param]
     )
 
 
-def _histories(out, rows, max_steps, packed: PackedParams, run_param) -> dict[str, np.ndarray]:
+def _histories(
+    out, rows, max_steps, packed: PackedParams, run_param, distance=None
+) -> dict[str, np.ndarray]:
     """The histories ``{name: (runs, steps)}`` from the kernels' output blocks ``out[k]``.
 
     The per-run kernel leaves the rows that are constant in a run (the parts of the step it
     does not use: :data:`evtherm.engine.layout.CONSTANT_ROWS`) to this function: when no run
     of the batch writes such a row and every run went to the end of its drive, the history is
     a read-only broadcast of the constant (no memory); else the block is filled for the runs
-    that did not write it. Rows after a run's end are NaN."""
+    that did not write it. Rows after a run's end are NaN. ``distance``: ``(kernel_drive,
+    rows)`` when the kernel left the distance row (the lanes): each run's is its drive's
+    (:func:`evtherm.engine.arrays.distance_rows`), a read-only broadcast of it when the batch
+    has one drive and every run went to its end."""
     parts = run_parts(packed.scalars.T, packed.vehicle.T)
     complete = bool(np.all(rows >= max_steps))
     shape = (rows.size, max_steps)
     views: dict[int, np.ndarray] = {}
+    if distance is not None:
+        kernel_drive, per_drive = distance
+        if complete and len(per_drive) == 1:
+            views[core.O_DISTANCE] = np.broadcast_to(per_drive[0][None, :], shape)
+        else:
+            block = out[core.O_DISTANCE]
+            for d, row in enumerate(per_drive):
+                block[kernel_drive == d, : row.size] = row
     for part, outputs in core.CONSTANT_ROWS.items():
         lacking = ~np.asarray(parts[part], dtype=bool)[run_param]
         if not lacking.any():

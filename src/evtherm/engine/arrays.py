@@ -16,6 +16,9 @@
 - :func:`flag_spans`: the spans of consecutive rows a run flagged (a BMS limit), for its
   warnings.
 
+- :func:`distance_rows`: a drive's distance row, the same for every run of it: the lock-step
+  batch's histories take it from here instead of storing it once per run.
+
 ``*_numpy`` are the same with NumPy, for a process that runs without the compiled kernels.
 """
 
@@ -23,7 +26,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from .step import motion_row
+from .step import distance_step, motion_row
+
+
+def distance_rows(time_s, speed_row):
+    """The distance of each row of a drive from its start [km], as every run of the drive
+    writes it (:func:`evtherm.engine.step.distance_step` row after row, 0 at the first row):
+    ``d[j+1] = d[j] + speed_row[j] (t[j+1] - t[j]) / 1000``, each increment rounded as the
+    loop rounds it and summed in the loop's order (NumPy's cumulative sum is sequential), so
+    the bits are the loop's. ``speed_row``: the rows' speeds in the runs' convention."""
+    out = np.zeros(time_s.size)
+    if time_s.size > 1:
+        np.cumsum(distance_step(0.0, speed_row[:-1], np.diff(time_s)), out=out[1:])
+    return out
 
 
 def motion_rows(time_s, speed_mps, interval, speed_row, accel):

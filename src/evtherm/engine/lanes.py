@@ -169,11 +169,14 @@ HISTORY_CHUNK = 1032
 
 #: Which lanes store an output row: 0 every block, 1 a block that is not lean (the rows
 #: constant without the BTMS thermostat and the responses), 2 a block with the cabin
-#: (layout.CONSTANT_ROWS: the rows the caller fills in for runs without those parts).
+#: (layout.CONSTANT_ROWS: the rows the caller fills in for runs without those parts), 3 none:
+#: the distance, the same for every run of a drive (the caller takes it from
+#: :func:`evtherm.engine.arrays.distance_rows`).
 ROW_GROUP = np.zeros(N_OUTPUTS, dtype=np.int64)
 for _part, _rows in CONSTANT_ROWS.items():
     for _row, _value in _rows:
         ROW_GROUP[_row] = 2 if _part == "cabin" else 1
+ROW_GROUP[O_DISTANCE] = 3
 del _part, _rows, _row, _value
 
 #: Rows of a block's working array, flat: lane ``k`` of row ``L_X`` is ``w[L_X + k]`` (the
@@ -853,7 +856,6 @@ def lanes_block(
                     hist[O_SOC, k, jj] = w[L_SOC_PREV + k]
                     hist[O_CHARGE, k, jj] = w[L_ROW_CHARGE + k]
                     hist[O_ENERGY, k, jj] = w[L_ROW_ENERGY + k]
-                    hist[O_DISTANCE, k, jj] = distance_km
                     hist[O_ETA, k, jj] = w[L_ETA + k]
                     hist[O_FORCE, k, jj] = w[L_FORCE + k]
                     # a lean block's runs have neither a BTMS that can switch on nor a
