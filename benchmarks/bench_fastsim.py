@@ -227,7 +227,8 @@ def main() -> int:
             f"  interleaved, 11 rounds (FastSim median of 5 runs, then simulate() median of 201 "
             f"calls): FastSim {fmt_time(theirs)}, simulate() {fmt_time(ours)}, ratio median "
             f"{ratio:.0f}x (rounds {low:.0f}-{high:.0f}x); >= 750x: "
-            f"{'met' if ratio >= 750 else 'MISSED'}"
+            f"{'met' if ratio >= 750 else 'MISSED'}; simulate() <= 40 us: "
+            f"{'met' if ours <= 40e-6 else 'MISSED'}"
         )
     preset = preset_timing(udds, repeats * 3)
     print(
