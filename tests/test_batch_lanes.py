@@ -529,6 +529,26 @@ def test_lanes_follow_a_changing_ambient_and_elevation(jit):
                 )
 
 
+def test_plain_lanes_with_the_heater_loop_warn_nothing():
+    """The lanes refresh the cabin's exact-step matrices when the step changes, not on a
+    drive's last row (dt = 0, where the heater loop's eigenvalues are 0 and its phi 0/0: plain
+    Python warned "invalid value encountered in scalar divide" once a lane); the results equal
+    the per-run kernel's to the bit."""
+    import warnings
+
+    from evtherm import load_params
+
+    i3 = load_params("bmw-i3-60ah").with_values({"hvac.enabled": 1.0})
+    t = np.arange(0.0, 40.0)
+    drives = pack_drives([Cycle(t, 12.0 + 4.0 * np.sin(t / 9.0), name="short")])
+    packed = pack_params([i3]).take(np.zeros(core.LANES + 2, dtype=np.int64))
+    options = dict(outputs="full", t0_C=5.0, ambient_C=-5.0, jit=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        got = _run(packed, drives, layout="lanes", **options)
+    assert_identical(got, _run(packed, drives, layout="runs", **options))
+
+
 def test_lanes_histories_of_lean_and_cabin_blocks_equal_runs_in_plain_python():
     """Histories in lock-step (plain Python, no compile: the compiled versions are the deep
     profile's) against the per-run kernel to the bit: a lean block (no BTMS, no response, no

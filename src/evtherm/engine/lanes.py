@@ -816,7 +816,9 @@ def lanes_block(
                 load_ambient(w, k, ambient_j, pressure_j, lean)
             ambient_prev = ambient_j
             pressure_prev = pressure_j
-        if cabin and dt != cabin_dt:
+        # (not on the last row: no step follows it, and its dt = 0 would give the heater
+        # loop's phi 0/0)
+        if cabin and dt != cabin_dt and not last:
             for k in range(LANES):
                 w[L_CAB_PHI + k] = cabin_phi(cabin_eta(w, LANES, k), dt, exact)
                 if cabin >= CABIN_LOOP:
