@@ -364,8 +364,9 @@ def test_lanes_with_cabins_equal_simulate(integrator, on_infeasible):
 
 @pytest.mark.deep
 def test_lanes_cabin_histories_equal_simulate():
-    # deep: the lock-step cabin version with histories is one more compile (about 30 s of
-    # CPU), and layout="auto" sends full histories to the per-run kernel anyway
+    # deep: the lock-step cabin version with histories is one more compile (about 40 s of
+    # CPU); test_lanes_histories_through_their_buffer_equal_runs_to_the_bit holds a cabin
+    # version with histories to the per-run kernel in the default run
     sets, drives = cabin_sets(), cabin_drives()[:3]
     plist = [sets[r % len(sets)] for r in range(66)]
     result = _run(pack_params(plist), pack_drives(drives), outputs="full", layout="lanes",

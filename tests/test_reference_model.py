@@ -421,9 +421,9 @@ def test_btms_schedule_switches_a_running_heater_off():
 
 
 def test_simulate_batch_with_ten_minute_steps_against_the_reference():
-    """|eta*dt| up to 6: the exact step's expm1 branch in the batch, in both layouts (full
-    histories take the per-run kernel; the lock-step lanes redo those steps after their vector
-    loop, checked on the summary's temperatures)."""
+    """|eta*dt| up to 6: the exact step's expm1 branch in the batch, in both layouts (a batch
+    of three sets takes the per-run kernel; the lock-step lanes redo those steps after their
+    vector loop, checked on the summary's temperatures)."""
     from evtherm import simulate_batch
 
     t = np.arange(0.0, 6 * 3600.0, 600.0)

@@ -575,9 +575,10 @@ def _per_param(name: str, value, n: int) -> np.ndarray:
 #: on average: a block computes all :data:`LANES` lanes whatever its runs, so a block of a few
 #: runs costs more than running them one loop each (and a small batch then does not compile the
 #: lock-step kernel). Full histories go to the lanes as well since the lanes buffer their rows
-#: and copy them out in whole cache lines (engine.lanes.HISTORY_CHUNK): as fast as the per-run
-#: kernel at constant voltage and faster with the curve, every term or the cabin (4096 UDDS
-#: runs: 164 against 185-237 ms with the curve; docs/performance.md, "Session 9").
+#: and copy them out in whole cache lines (engine.lanes.HISTORY_CHUNK): faster than the per-run
+#: kernel with the curve, every term or the cabin (4096 UDDS runs: 164 against 185-237 ms
+#: with the curve), slower for the paper's lean step at constant voltage, which keeps the
+#: per-run kernel (docs/performance.md, "Session 9").
 AUTO_LANES_MIN_RUNS = 16
 #: ``layout="auto"``: while a process has run at most this many vehicle-steps in all run after
 #: run (this batch's included), a batch whose batch kernel is neither compiled nor in the disk
@@ -750,10 +751,20 @@ def _run(
     calls = []
     if layout == "lanes":
         block_runs, block_drive = lane_blocks(kernel_drive, offsets.size - 1)
-        lean, resistive, table, cabin = block_variants(
-            block_runs, run_param, run_ambient, packed.scalars, packed.vehicle,
-            packed.ocv_bounds, full,
-        )  # fmt: skip
+        variant = (block_runs, run_param, run_ambient, packed.scalars, packed.vehicle,
+                   packed.ocv_bounds)  # fmt: skip
+        lean, resistive, table, cabin = block_variants(*variant, full)
+        if auto and full:
+            # histories of the paper's lean step at constant voltage (the summary's version:
+            # lean, no resistance, hence no table and no cabin) keep the per-run kernel, which
+            # hides its stores behind its arithmetic; the lanes' is too short to
+            # (AUTO_LANES_MIN_RUNS)
+            lean_only, resistive_any = block_variants(*variant, False)[:2]
+            if lean_only.all() and not resistive_any.any():
+                layout = "runs"
+    if layout == "runs":
+        calls.append((engine_compile.kernel("runs", jit, version=loop_version()), arrays))
+    elif layout == "lanes":
         # one call per version of the step the blocks need: numba compiles only those
         codes = cabin * 8 + lean * 4 + resistive * 2 + table
         for code in np.unique(codes):
@@ -761,8 +772,6 @@ def _run(
             version = (bool(code & 4), bool(code & 2), bool(code & 1), full, int(code >> 3))
             kernel = engine_compile.lanes_kernel(version, jit)
             calls.append((kernel, (block_runs[chosen], block_drive[chosen], *arrays)))
-    elif layout == "runs":
-        calls.append((engine_compile.kernel("runs", jit, version=loop_version()), arrays))
     steps = n_runs * max_steps
     if (
         auto and jit and _auto_loop["steps"] + steps <= AUTO_LOOP_MAX_STEPS
