@@ -109,7 +109,10 @@ def long_drive(duration_s: float, rate_hz: float):
     return Cycle(t, np.interp(t, t_src, v_src), name=f"udds-{duration_s / 3600:g}h-{rate_hz:g}Hz")
 
 
-def fastsim_timing(cycle_path: Path, repeats: int):
+def fastsim_drive(cycle_path: Path):
+    """``(time it, version)``: ``time it(repeats, warmup)`` is the median of FastSim's
+    ``SimDrive.run()`` on the Leaf and ``cycle_path`` (a fresh SimDrive per run, built outside
+    the timer); ``(None, reason)`` without fastsim."""
     try:
         import fastsim as fsim
     except ImportError as exc:
@@ -121,36 +124,33 @@ def fastsim_timing(cycle_path: Path, repeats: int):
     def setup():
         box["sd"] = fsim.SimDrive(veh, cyc)
 
-    def run():
-        box["sd"].run()
+    def time_it(repeats: int, warmup: int) -> float:
+        return median_time(lambda: box["sd"].run(), repeats, setup=setup, warmup=warmup)
 
-    return median_time(run, repeats, setup=setup, warmup=1), f"fastsim {fsim.__version__}"
+    return time_it, f"fastsim {fsim.__version__}"
+
+
+def fastsim_timing(cycle_path: Path, repeats: int):
+    time_it, note = fastsim_drive(cycle_path)
+    return (None if time_it is None else time_it(repeats, 1)), note
 
 
 def interleaved_ratio(cycle_path: Path, cycle, params, rounds: int, calls: int):
     """The ratio measured in ``rounds`` pairs taken a few milliseconds apart: in each round,
-    FastSim's median of 3 runs and ``simulate().summary``'s median of ``calls`` calls (after
-    as many warm-up calls). The host's load drifts over seconds on this shared virtual
-    machine (the same line moves 1.5x between runs a minute apart), so the two medians of
-    :func:`fastsim_timing` and :func:`evtherm_timings`, taken a second apart, move apart
-    with it; a pair's ratio does not. Returns ``(median ratio, min, max, median FastSim,
-    median evtherm)`` over the rounds, or None without fastsim."""
-    try:
-        import fastsim as fsim
-    except ImportError:
+    FastSim's median of 5 runs (after 3 untimed) and ``simulate().summary``'s median of
+    ``calls`` calls (after as many warm-up calls). The host's load drifts over seconds on this
+    shared virtual machine (the same line moves 1.5x between runs a minute apart), so the two
+    medians of :func:`fastsim_timing` and :func:`evtherm_timings`, taken a second apart, move
+    apart with it; a pair's ratio does not. Returns ``(median ratio, min, max, median
+    FastSim, median evtherm)`` over the rounds, or None without fastsim."""
+    time_it, _ = fastsim_drive(cycle_path)
+    if time_it is None:
         return None
     from evtherm import simulate
 
-    veh = fsim.Vehicle.from_file(str(LEAF_YAML))
-    cyc = fsim.Cycle.from_file(str(cycle_path))
-    box = {}
-
-    def setup():
-        box["sd"] = fsim.SimDrive(veh, cyc)
-
     ratios, theirs, ours = [], [], []
     for _ in range(rounds):
-        baseline = median_time(lambda: box["sd"].run(), 5, setup=setup, warmup=3)
+        baseline = time_it(5, 3)
         mine = median_time(lambda: simulate(cycle, params).summary, calls, warmup=calls)
         ratios.append(baseline / mine)
         theirs.append(baseline)
