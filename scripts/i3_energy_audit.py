@@ -126,23 +126,31 @@ def road_power(x, one: dict) -> np.ndarray:
     return force * v
 
 
-def fit_road(trips: dict, names: list[str], with_cold: bool) -> np.ndarray:
+def fit_power(power, trips: dict, names: list[str], x0, lo, hi) -> np.ndarray:
+    """``q`` of ``power(q, one)`` fitted to the motor power ``P_m`` of the trips ``names``:
+    every second's residual (kW, each trip weighted by its length) and each trip's energy
+    error (30 times its share of the battery energy)."""
+
     def residuals(q):
-        x = q if with_cold else [*q, 0.0]
         out = []
         for n in names:
             one = trips[n]["one"]
-            pw = road_power(x, one)
+            pw = power(q, one)
             out.append((pw - one["Pm"]) / 1000.0 / math.sqrt(pw.size))
             e = (energy_Wh(pw) - energy_Wh(one["Pm"])) / energy_Wh(one["P"])
             out.append([30.0 * e])
         return np.concatenate(out)
 
+    return least_squares(residuals, x0, bounds=(lo, hi)).x
+
+
+def fit_road(trips: dict, names: list[str], with_cold: bool) -> np.ndarray:
     x0, lo, hi = [0.01, 0.28, 1400.0], [0.0, 0.1, 1000.0], [0.05, 0.6, 2000.0]
     if with_cold:
         x0, lo, hi = x0 + [0.0], lo + [0.0], hi + [0.1]
-    res = least_squares(residuals, x0, bounds=(lo, hi))
-    return res.x if with_cold else np.array([*res.x, 0.0])
+        return fit_power(road_power, trips, names, x0, lo, hi)
+    q = fit_power(lambda q, one: road_power([*q, 0.0], one), trips, names, x0, lo, hi)
+    return np.array([*q, 0.0])
 
 
 def warm_road_power(q, x, one: dict) -> np.ndarray:
@@ -161,19 +169,9 @@ def warm_road_power(q, x, one: dict) -> np.ndarray:
 
 
 def fit_warm(trips: dict, names: list[str], x) -> np.ndarray:
-    """:func:`warm_road_power`'s ``q`` fitted to ``P_m`` on ``names`` as :func:`fit_road`."""
-
-    def residuals(q):
-        out = []
-        for n in names:
-            one = trips[n]["one"]
-            pw = warm_road_power(q, x, one)
-            out.append((pw - one["Pm"]) / 1000.0 / math.sqrt(pw.size))
-            e = (energy_Wh(pw) - energy_Wh(one["Pm"])) / energy_Wh(one["P"])
-            out.append([30.0 * e])
-        return np.concatenate(out)
-
-    return least_squares(residuals, [0.03, 0.3, 5.0], bounds=([0, 0, 0.1], [0.2, 1, 100])).x
+    """:func:`warm_road_power`'s ``q`` fitted to ``P_m`` on ``names`` (:func:`fit_power`)."""
+    return fit_power(lambda q, one: warm_road_power(q, x, one), trips, names,
+                     [0.03, 0.3, 5.0], [0, 0, 0.1], [0.2, 1, 100])  # fmt: skip
 
 
 def summary(values: dict[str, float]) -> str:
