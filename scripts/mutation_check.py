@@ -920,6 +920,18 @@ MUTANTS = [
       "                bad |= ~np.isfinite(columns[col])\n",
       "                pass\n",
       "finish_batch: a non-finite summary value not a numerical_failure"),
+    m("P06", "packing", BATCH,
+      "    level = sorted(drive_labels)\n",
+      "    level = list(drive_labels)\n",
+      "summary index: the drive level in the drives' order, not sorted as from_product"),
+    m("P07", "packing", BATCH,
+      "    if len(unique) == 1:\n",
+      "    if len(unique) >= 1:\n",
+      "summary: every run labelled with the first set's (or drive's) name"),
+    m("P08", "packing", BATCH,
+      "        plist[k] = loaded[key]\n",
+      "        plist[k] = load_params(p)\n",
+      "pack_params: a preset name given for many sets loaded once per set"),
 ]  # fmt: skip
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -402,3 +403,52 @@ def test_sets_sharing_their_battery_store_one_voltage_table():
         assert (a, b) == (0, table.size)
     a, b = packed.ocv_bounds[5]
     np.testing.assert_array_equal(packed.ocv_all[a:b], L.ocv_table(other))
+
+
+def test_summary_index_and_name_columns_are_the_product_of_sets_and_drives():
+    """The summary's index is ``pd.MultiIndex.from_product`` of the set positions and the
+    drive labels (pandas' own construction: levels sorted as it sorts them, codes and names),
+    for drives given out of name order and for repeated drive names (positions instead);
+    the ``preset`` and ``cycle`` columns are each run's set name and drive name, with several
+    distinct names and with a name given as text and as a loaded set."""
+    import pandas as pd
+
+    from evtherm import load_params
+
+    leaf, table = load_params("nissan-leaf-2013"), load_params("paper-table2")
+    heavy = leaf.with_values({"vehicle.mass_kg": 1700.0})
+    sets = [leaf, table, "paper-table2", heavy]
+    names = ["nissan-leaf-2013", "paper-table2", "paper-table2", heavy.name]
+    zeta = dataclasses.replace(constant_speed(10.0, 30.0), name="zeta")
+    alpha = dataclasses.replace(constant_speed(12.0, 20.0), name="alpha")
+    middle = dataclasses.replace(sinusoid(60.0, 40.0, 60.0, 120.0), name="middle")
+    for drives, labels in (
+        ([zeta, alpha, middle], ["zeta", "alpha", "middle"]),
+        ([zeta, zeta], [0, 1]),
+        ([alpha], ["alpha"]),
+    ):
+        summary = simulate_batch(drives, sets).summary
+        expected = pd.MultiIndex.from_product(
+            [pd.RangeIndex(len(sets)), labels], names=["param", "drive"]
+        )
+        pd.testing.assert_index_equal(summary.index, expected, exact=True)
+        for got, want in zip(summary.index.levels, expected.levels, strict=True):
+            pd.testing.assert_index_equal(got, want, exact=True)
+        assert list(summary["preset"]) == [n for n in names for _ in drives]
+        assert list(summary["cycle"]) == [c.name for _ in sets for c in drives]
+        assert summary["preset"].dtype == summary["cycle"].dtype == summary["status"].dtype
+
+
+def test_a_preset_name_given_for_many_sets_is_loaded_once():
+    """Sets given by name load each name once: the runs of one name share one parameter set,
+    and its voltage table is stored once."""
+    from evtherm import load_params
+    from evtherm.engine import layout as L
+
+    packed = pack_params(["nissan-leaf-2013", "paper-table2", "nissan-leaf-2013"] * 2)
+    first = packed.params[0]
+    assert all(packed.params[k] is first for k in (2, 3, 5))
+    assert packed.params[1] is packed.params[4] and packed.params[1] is not first
+    leaf, table = L.ocv_table(load_params("nissan-leaf-2013")), L.ocv_table(first)
+    np.testing.assert_array_equal(table, leaf)
+    assert packed.ocv_all.size == leaf.size + L.ocv_table(packed.params[1]).size
