@@ -932,6 +932,10 @@ MUTANTS = [
       "        plist[k] = loaded[key]\n",
       "        plist[k] = load_params(p)\n",
       "pack_params: a preset name given for many sets loaded once per set"),
+    m("P09", "packing", BATCH,
+      "    if param_labels is not None or not (kinds <= {str} or kinds <= {int}):\n",
+      "    if param_labels is not None:\n",
+      "summary index: a drive without a name sorted with the named ones (TypeError)"),
 ]  # fmt: skip
 
 

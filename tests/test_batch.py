@@ -408,7 +408,8 @@ def test_sets_sharing_their_battery_store_one_voltage_table():
 def test_summary_index_and_name_columns_are_the_product_of_sets_and_drives():
     """The summary's index is ``pd.MultiIndex.from_product`` of the set positions and the
     drive labels (pandas' own construction: levels sorted as it sorts them, codes and names),
-    for drives given out of name order and for repeated drive names (positions instead);
+    for drives given out of name order, for repeated drive names (positions instead) and for
+    a drive without a name next to a named one;
     the ``preset`` and ``cycle`` columns are each run's set name and drive name, with several
     distinct names and with a name given as text and as a loaded set."""
     import pandas as pd
@@ -422,10 +423,12 @@ def test_summary_index_and_name_columns_are_the_product_of_sets_and_drives():
     zeta = dataclasses.replace(constant_speed(10.0, 30.0), name="zeta")
     alpha = dataclasses.replace(constant_speed(12.0, 20.0), name="alpha")
     middle = dataclasses.replace(sinusoid(60.0, 40.0, 60.0, 120.0), name="middle")
+    unnamed = dataclasses.replace(constant_speed(8.0, 25.0), name=None)
     for drives, labels in (
         ([zeta, alpha, middle], ["zeta", "alpha", "middle"]),
         ([zeta, zeta], [0, 1]),
         ([alpha], ["alpha"]),
+        ([unnamed, alpha], [None, "alpha"]),  # a drive without a name
     ):
         summary = simulate_batch(drives, sets).summary
         expected = pd.MultiIndex.from_product(
@@ -435,7 +438,8 @@ def test_summary_index_and_name_columns_are_the_product_of_sets_and_drives():
         for got, want in zip(summary.index.levels, expected.levels, strict=True):
             pd.testing.assert_index_equal(got, want, exact=True)
         assert list(summary["preset"]) == [n for n in names for _ in drives]
-        assert list(summary["cycle"]) == [c.name for _ in sets for c in drives]
+        cycles = [None if pd.isna(name) else name for name in summary["cycle"]]
+        assert cycles == [c.name for _ in sets for c in drives]
         assert summary["preset"].dtype == summary["cycle"].dtype == summary["status"].dtype
 
 

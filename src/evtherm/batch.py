@@ -845,8 +845,14 @@ def _run_index(param_labels, n_p, drive_labels, param_level, run_param, run_driv
     import pandas as pd
 
     names = [param_level, "drive"]
-    if param_labels is not None:
-        return pd.MultiIndex.from_product([list(param_labels), drive_labels], names=names)
+    kinds = {type(label) for label in drive_labels}
+    if param_labels is not None or not (kinds <= {str} or kinds <= {int}):
+        # custom labels, or drive names that Python cannot sort as pandas does (a drive
+        # without a name): pandas' own construction
+        return pd.MultiIndex.from_product(
+            [pd.RangeIndex(n_p) if param_labels is None else list(param_labels), drive_labels],
+            names=names,
+        )
     # the drive labels are distinct (names, else positions): sorted, as from_product's level
     level = sorted(drive_labels)
     position = {label: k for k, label in enumerate(level)}
