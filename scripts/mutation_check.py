@@ -871,8 +871,8 @@ MUTANTS = [
       "                    if False:\n                        hist[O_CABIN, k, jj]",
       "lanes' histories: no block stores its cabin rows"),
     m("H03", "histories", LANES,
-      "        return lean & general, np.ones_like(lean), np.ones_like(lean), cabin\n",
-      "        return general, np.ones_like(lean), np.ones_like(lean), cabin\n",
+      "        return lean & general, np.ones_like(lean), np.ones_like(lean), cabin, np.zeros_like(lean)\n",
+      "        return general, np.ones_like(lean), np.ones_like(lean), cabin, np.zeros_like(lean)\n",
       "lanes' histories: every block without the cabin takes the lean step"),
     m("H05", "histories", LANES,
       "        # before the runs redone by the one-run loop below write their own rows\n"
@@ -936,6 +936,15 @@ MUTANTS = [
       "    if param_labels is not None or not (kinds <= {str} or kinds <= {int}):\n",
       "    if param_labels is not None:\n",
       "summary index: a drive without a name sorted with the named ones (TypeError)"),
+    # the lanes' blocks without a BTMS (session 10): the general step without its thermostat
+    m("S20", "shortcuts", LANES,
+      "    no_btms_block = np.all(no_btms, axis=1) & ((lean & general) ^ True)\n",
+      "    no_btms_block = np.any(no_btms, axis=1) & ((lean & general) ^ True)\n",
+      "lanes: a block with one lane without a BTMS leaves out every lane's thermostat"),
+    m("S21", "shortcuts", LANES,
+      "            w[L_AMB_LOAD_C + k], no_btms,\n",
+      "            w[L_AMB_LOAD_C + k], not lean,\n",
+      "lanes: every block that is not lean leaves out the thermostat"),
 ]  # fmt: skip
 
 

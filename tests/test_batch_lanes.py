@@ -530,6 +530,41 @@ def test_lanes_follow_a_changing_ambient_and_elevation(jit):
                 )
 
 
+@pytest.mark.parametrize("jit", [False, pytest.param(True, marks=pytest.mark.deep)])
+def test_lanes_without_a_btms_leave_out_the_thermostat_to_the_bit(jit):
+    """A block whose every lane has both BTMS thresholds at infinity (not lean: every response
+    on) takes the general step without its thermostat (``step.GENERAL_NO_BTMS``); a block with
+    a lane whose BTMS heats, and a block mixing both, keep it. Each equals the per-run kernel
+    to the bit, the heating lanes heat, the others never do."""
+    from evtherm.batch import lane_blocks
+    from evtherm.engine.lanes import block_variants
+
+    leaf = base_params()
+    free = leaf.replace(**RESPONSES, **{"thermal.ambient_C": -5.0})
+    heated = leaf.replace(
+        **RESPONSES,
+        **{"btms.heating_setpoint_C": 10.0, "btms.heating_power_W": 3000.0,
+           "thermal.ambient_C": -5.0},
+    )  # fmt: skip
+    lanes = core.LANES
+    which = np.r_[np.zeros(lanes, dtype=np.int64), np.ones(lanes, dtype=np.int64),
+                  np.arange(lanes // 2) % 2]  # fmt: skip
+    packed = pack_params([free, heated]).take(which)
+    drive = segments([(0, 80, 15), (80, 80, 120), (80, 0, 10), (0, 0, 5)], name="run")
+    drives = pack_drives([drive])
+    options = dict(outputs="summary", t0_C=-5.0, jit=jit)
+    got = _run(packed, drives, layout="lanes", **options)
+    assert_identical(got, _run(packed, drives, layout="runs", **options))
+    btms = got.summary["btms_energy_kWh"].to_numpy()
+    assert (btms[which == 1] > 0).all() and (btms[which == 0] == 0).all()
+    blocks, _ = lane_blocks(np.zeros(which.size, dtype=np.int64), 1)
+    lean, _, _, _, no_btms = block_variants(
+        blocks, np.arange(which.size), np.full(which.size, np.nan), packed.scalars,
+        packed.vehicle, packed.ocv_bounds, False,
+    )  # fmt: skip
+    assert not lean.any() and list(no_btms) == [True, False, False]
+
+
 def test_plain_lanes_with_the_heater_loop_warn_nothing():
     """The lanes refresh the cabin's exact-step matrices when the step changes, not on a
     drive's last row (dt = 0, where the heater loop's eigenvalues are 0 and its phi 0/0: plain
@@ -577,7 +612,7 @@ def test_lanes_histories_of_lean_and_cabin_blocks_equal_runs_in_plain_python():
     assert (got.rows < len(drive)).any() and (got.rows == len(drive)).any()
     # the blocks are lean, responsive without the cabin, and with the cabin
     blocks, _ = lane_blocks(np.zeros(which.size, dtype=np.int64), 1)
-    lean, _, _, with_cabin = block_variants(
+    lean, _, _, with_cabin, _ = block_variants(
         blocks, np.arange(which.size), np.full(which.size, np.nan), packed.scalars,
         packed.vehicle, packed.ocv_bounds, True,
     )  # fmt: skip

@@ -765,7 +765,7 @@ def _run(
         block_runs, block_drive = lane_blocks(kernel_drive, offsets.size - 1)
         variant = (block_runs, run_param, run_ambient, packed.scalars, packed.vehicle,
                    packed.ocv_bounds)  # fmt: skip
-        lean, resistive, table, cabin = block_variants(*variant, full)
+        lean, resistive, table, cabin, no_btms = block_variants(*variant, full)
         if auto and full:
             # histories of the paper's lean step at constant voltage (the summary's version:
             # lean, no resistance, hence no table and no cabin) keep the per-run kernel, which
@@ -778,10 +778,11 @@ def _run(
         calls.append((engine_compile.kernel("runs", jit, version=loop_version()), arrays))
     elif layout == "lanes":
         # one call per version of the step the blocks need: numba compiles only those
-        codes = cabin * 8 + lean * 4 + resistive * 2 + table
+        codes = no_btms * 32 + cabin * 8 + lean * 4 + resistive * 2 + table
         for code in np.unique(codes):
             chosen = codes == code
-            version = (bool(code & 4), bool(code & 2), bool(code & 1), full, int(code >> 3))
+            version = (bool(code & 4), bool(code & 2), bool(code & 1), full,
+                       int((code >> 3) & 3), bool(code & 32))  # fmt: skip
             kernel = engine_compile.lanes_kernel(version, jit)
             calls.append((kernel, (block_runs[chosen], block_drive[chosen], *arrays)))
     steps = n_runs * max_steps

@@ -119,20 +119,22 @@ AUTO_PLAIN_MAX_STEPS = 20_000
 
 
 def lanes_kernel(version: tuple[bool, ...], jit: bool = True):
-    """The lock-step batch kernel in one version ``(lean, resistive, table, history, cabin)``
-    of the step (:func:`evtherm.engine.lanes.block_variants`), called with the arguments of
-    :func:`evtherm.engine.lanes.lanes_version`. Compiled: one kernel per version, each compiled
-    (or loaded from the cache) on first use; plain: :func:`~evtherm.engine.lanes.lanes_kernel`
-    with the flags."""
-    # the flags as bools, the cabin's version as an int (lanes.CABIN_NONE, _ON, _LOOP)
-    version = (*(bool(v) for v in version[:4]), int(version[4]))
+    """The lock-step batch kernel in one version ``(lean, resistive, table, history, cabin,
+    no_btms)`` of the step (:func:`evtherm.engine.lanes.block_variants`), called with the
+    arguments of :func:`evtherm.engine.lanes.lanes_version`. Compiled: one kernel per version,
+    each compiled (or loaded from the cache) on first use; plain:
+    :func:`~evtherm.engine.lanes.lanes_kernel` with the flags."""
+    # the flags as bools, the cabin's version as an int (lanes.CABIN_NONE, _ON, _LOOP, _NODES)
+    version = (*(bool(v) for v in version[:4]), int(version[4]), bool(version[5]))
     if not jit or _numba() is None:
         from . import lanes
 
-        lean, resistive, table, history, cabin = version
+        lean, resistive, table, history, cabin, no_btms = version
 
         def plain(*args):
-            return lanes.lanes_kernel(*args[:-2], history, args[-1], lean, resistive, table, cabin)
+            return lanes.lanes_kernel(
+                *args[:-2], history, args[-1], lean, resistive, table, cabin, no_btms
+            )
 
         return plain
     hit = _ready.get(("lanes", version))
@@ -142,7 +144,7 @@ def lanes_kernel(version: tuple[bool, ...], jit: bool = True):
     if compiled is None:
         module = import_module("evtherm.engine.lanes")
         namespace = dict(_namespace(module))
-        flags = ("LEAN", "RESISTIVE", "TABLE", "HISTORY", "CABIN")
+        flags = ("LEAN", "RESISTIVE", "TABLE", "HISTORY", "CABIN", "NO_BTMS")
         for flag, value in zip(flags, version, strict=True):
             namespace["VERSION_" + flag] = value
         code = "".join(str(int(v)) for v in version)

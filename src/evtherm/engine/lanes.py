@@ -218,7 +218,7 @@ CABIN_NODES = 3
 def lanes_step(
     w, j, last, dt, speed, accel, sin_g, cos_g, wind, demand, ambient_channel, pressure,
     measured, btms, use_measured, exact, stop_infeasible, stop_at_floor, channel, lean,
-    resistive, history, table, cabin,
+    resistive, history, table, cabin, no_btms,
 ):  # fmt: skip
     """Row ``j`` of every lane of a block and the step to ``j + 1``: the loops that vectorise.
 
@@ -241,7 +241,10 @@ def lanes_step(
     machine-code version each): with ``lean`` no lane of the block can switch its BTMS on,
     every lane has the physical force form, takes its ambient from the same place
     (``channel``: the drive's channel) and has every response to temperature and load off;
-    without ``resistive`` every lane has ``R = 0``;
+    without ``resistive`` every lane has ``R = 0``; with ``no_btms`` (a block that is not
+    lean) no lane of the block can switch its BTMS on either (both thresholds at infinity):
+    the general row without its thermostat (``no_btms`` of :func:`.step.row_demand`), the
+    same bits;
     ``history`` stores the row's outputs for :func:`lanes_block` to copy; ``table``
     interpolates the open-circuit voltage in the lane's current table segment (a lane whose
     SOC leaves its segment is counted in the third result, and :func:`lanes_block` loads the
@@ -264,6 +267,7 @@ def lanes_step(
     literally(history)
     literally(table)
     literally(cabin)
+    literally(no_btms)
     fj = float(j)
     not_first = j > 0
     continues = last ^ True
@@ -371,7 +375,7 @@ def lanes_step(
             w, LANES, k, mode, temperature, soc, u_curve, w[K_I0 * LANES + k], speed, accel,
             sin_g, cos_g, wind, extra, ambient, btms, not lean, resistive, not lean, soc_f,
             w[L_AMB_RHO + k], w[L_AMB_DRAG + k], w[L_AMB_ROLLING + k], w[L_AMB_LOAD_A + k],
-            w[L_AMB_LOAD_C + k],
+            w[L_AMB_LOAD_C + k], no_btms,
         )  # fmt: skip
         if not lean:
             # an active lane the limits may cut: not within the run's lower bounds of the
@@ -679,11 +683,11 @@ def lanes_block(
     run_param,
     run_drive, run_ambient, run_t0, run_soc0, scalars_all, vehicle_all, ocv_bounds, ocv_all,
     use_measured, integrator, on_infeasible, stop_at_floor, out, write_rows, summary, lean,
-    resistive, table, cabin,
+    resistive, table, cabin, no_btms,
 ):  # fmt: skip
     """Up to ``LANES`` runs of drive ``drive`` in lock-step: time outside, runs inside.
 
-    ``lean``, ``resistive``, ``table``, ``cabin`` (compile-time constants, see
+    ``lean``, ``resistive``, ``table``, ``cabin``, ``no_btms`` (compile-time constants, see
     :func:`lanes_step`) are the version of the step that fits every lane of the block
     (:func:`block_variants`).
 
@@ -835,7 +839,7 @@ def lanes_block(
             wind_all[g], power_all[g], ambient_all[g], pressure_all[g], measured_all[g],
             btms_all[g],
             use_measured, exact, stop_infeasible, stop_at_floor, channel, lean, resistive,
-            write_rows, table, cabin,
+            write_rows, table, cabin, no_btms,
         )  # fmt: skip
         if n_big > 0:
             # |eta*dt| beyond the series: the exact step with expm1 (step.phi)
@@ -955,7 +959,7 @@ def lanes_kernel(
     run_param,
     run_drive, run_ambient, run_t0, run_soc0, scalars_all, vehicle_all, ocv_bounds, ocv_all,
     use_measured, integrator, on_infeasible, stop_at_floor, out, write_rows, summary, lean,
-    resistive, table, cabin,
+    resistive, table, cabin, no_btms,
 ):  # fmt: skip
     """The batch in blocks of ``LANES`` runs of one drive, blocks in parallel (``prange``).
 
@@ -974,7 +978,7 @@ def lanes_kernel(
             measured_all, btms_all, run_param, run_drive, run_ambient, run_t0, run_soc0,
             scalars_all, vehicle_all, ocv_bounds, ocv_all, use_measured, integrator,
             on_infeasible, stop_at_floor, out, write_rows, summary, lean, resistive, table,
-            cabin,
+            cabin, no_btms,
         )  # fmt: skip
 
 
@@ -986,6 +990,7 @@ VERSION_RESISTIVE = True
 VERSION_TABLE = True
 VERSION_HISTORY = False
 VERSION_CABIN = CABIN_NONE
+VERSION_NO_BTMS = False
 
 
 def lanes_version(
@@ -1004,13 +1009,14 @@ def lanes_version(
             measured_all, btms_all, run_param, run_drive, run_ambient, run_t0, run_soc0,
             scalars_all, vehicle_all, ocv_bounds, ocv_all, use_measured, integrator,
             on_infeasible, stop_at_floor, out, VERSION_HISTORY, summary, VERSION_LEAN,
-            VERSION_RESISTIVE, VERSION_TABLE, VERSION_CABIN,
+            VERSION_RESISTIVE, VERSION_TABLE, VERSION_CABIN, VERSION_NO_BTMS,
         )  # fmt: skip
 
 
 def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all, ocv_bounds,
                    history):  # fmt: skip
-    """The version ``(lean, resistive, table, cabin)`` of :func:`lanes_step` per block (NumPy).
+    """The version ``(lean, resistive, table, cabin, no_btms)`` of :func:`lanes_step` per
+    block (NumPy).
 
     ``lean``: no lane can switch its BTMS on, every lane has the physical force form, takes
     its ambient from the same place and has every response to temperature and load off
@@ -1023,7 +1029,9 @@ def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all,
     lane has its heater loop too, ``CABIN_NODES`` when some lane has the cabin's interior
     mass); such a block takes the general version (not lean,
     resistive, table) with the cabin, so the cabin adds one version (two with histories), the
-    loop one more.
+    loop one more. ``no_btms``: a block that is not lean and in which no lane can switch its
+    BTMS on (summaries only; the default presets' blocks with a response on), which takes the
+    general step without its thermostat.
     """
     runs = np.where(block_runs >= 0, block_runs, block_runs[:, :1])
     p = run_param[runs]
@@ -1047,6 +1055,10 @@ def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all,
     general = cabin_on ^ True
     if history:
         # lean or general, each with the resistance and the table: two versions, the lean one
-        # storing the ten rows that vary in its runs, not twenty-two
-        return lean & general, np.ones_like(lean), np.ones_like(lean), cabin
-    return lean & general, resistive | table | cabin_on, table | cabin_on, cabin
+        # storing the ten rows that vary in its runs, not twenty-two (and the thermostat kept:
+        # the stores cost more than it)
+        return lean & general, np.ones_like(lean), np.ones_like(lean), cabin, np.zeros_like(lean)
+    # a block that is not lean and whose every lane has no BTMS: the general step without its
+    # thermostat (7 % of a lane-step with every issue-11 response on)
+    no_btms_block = np.all(no_btms, axis=1) & ((lean & general) ^ True)
+    return lean & general, resistive | table | cabin_on, table | cabin_on, cabin, no_btms_block

@@ -1487,7 +1487,7 @@ def row_at(
      r_heat, factor, rho) = row_demand(
         c, stride, lane, mode, temperature, soc, u_oc, i0, speed, accel, sin_grade, cos_grade,
         wind, extra_W, ambient, btms_enable, general, resistive, responsive, soc_f, rho, drag,
-        rolling, load_a, load_c,
+        rolling, load_a, load_c, False,
     )  # fmt: skip
     if responsive:
         current, feasible, limit = row_limits(
@@ -1543,27 +1543,37 @@ def ambient_terms(c, stride, lane, ambient, pressure, general, responsive):
 def row_demand(
     c, stride, lane, mode, temperature, soc, u_oc, i0, speed, accel, sin_grade, cos_grade, wind,
     extra_W, ambient, btms_enable, general, resistive, responsive, soc_f, rho, drag, rolling,
-    load_a, load_c,
+    load_a, load_c, no_btms,
 ):  # fmt: skip
     """The first part of :func:`row_at`: thermostat and BTMS, the responses' factors, the
     force, the power asked of the pack and its current before the BMS limits; ``rho``,
     ``drag``, ``rolling``, ``load_a``, ``load_c`` are :func:`ambient_terms` at the row's
-    ambient and pressure.
+    ambient and pressure. ``no_btms`` (a constant of the caller, with ``general``): no run of
+    the caller can switch its BTMS on (heating and cooling thresholds at -inf and inf), so the
+    thermostat, whose mode stays off, is left out (the lock-step lanes' blocks of such runs;
+    :func:`row_at` passes False).
 
     Returns ``(mode, btms_heat_W, btms_elec_W, ua_total, ua_temp_sum, force_N, current_A,
     feasible, u_oc_V, r_batt, r_heat, resistance_factor, air_density)``."""
     ua = c[K_UA * stride + lane]
     if general:
-        mode = thermostat(
-            mode, temperature, btms_enable, c[K_HEAT_ON * stride + lane],
-            c[K_HEAT_OFF * stride + lane], c[K_COOL_ON * stride + lane],
-            c[K_COOL_OFF * stride + lane],
-        )  # fmt: skip
-        btms_heat, btms_elec, ua_total, ua_temp_sum = btms_terms(
-            mode, ambient, ua, c[K_HEAT_W * stride + lane], c[K_HEAT_ELEC * stride + lane],
-            c[K_COOL_W * stride + lane], c[K_COOL_ELEC * stride + lane],
-            c[K_UA_COOL * stride + lane], c[K_UA_COOL_SINK * stride + lane],
-        )  # fmt: skip
+        if no_btms:
+            # heat_on = -inf and cool_on = inf in every lane of the caller: the thermostat
+            # stays off, and these are btms_terms of the off mode, to the bit
+            btms_heat, btms_elec, ua_total, ua_temp_sum = btms_terms(
+                MODE_OFF, ambient, ua, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            )
+        else:
+            mode = thermostat(
+                mode, temperature, btms_enable, c[K_HEAT_ON * stride + lane],
+                c[K_HEAT_OFF * stride + lane], c[K_COOL_ON * stride + lane],
+                c[K_COOL_OFF * stride + lane],
+            )  # fmt: skip
+            btms_heat, btms_elec, ua_total, ua_temp_sum = btms_terms(
+                mode, ambient, ua, c[K_HEAT_W * stride + lane], c[K_HEAT_ELEC * stride + lane],
+                c[K_COOL_W * stride + lane], c[K_COOL_ELEC * stride + lane],
+                c[K_UA_COOL * stride + lane], c[K_UA_COOL_SINK * stride + lane],
+            )  # fmt: skip
         road_load = c[K_ROAD * stride + lane] != 0.0
         load_b = c[K_LOAD_B * stride + lane]
     else:
