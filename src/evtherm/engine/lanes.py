@@ -1059,6 +1059,6 @@ def block_variants(block_runs, run_param, run_ambient, scalars_all, vehicle_all,
         # the stores cost more than it)
         return lean & general, np.ones_like(lean), np.ones_like(lean), cabin, np.zeros_like(lean)
     # a block that is not lean and whose every lane has no BTMS: the general step without its
-    # thermostat (7 % of a lane-step with every issue-11 response on)
+    # thermostat (3-5 % of a lane-step with every issue-11 response on, docs/performance.md)
     no_btms_block = np.all(no_btms, axis=1) & ((lean & general) ^ True)
     return lean & general, resistive | table | cabin_on, table | cabin_on, cabin, no_btms_block
