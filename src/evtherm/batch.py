@@ -166,7 +166,7 @@ def pack_params(params_list: Sequence[Params | str]) -> PackedParams:
         raise InputError("simulate_batch: expected at least one parameter set")
     # one kept row per set (_batch_row): its vectors and per-set values side by side, so that
     # the N sets become the packed arrays in one np.array and a few column slices (the loops
-    # over the N sets run in C: 4096 sets take about 1 ms of the batch's Python instead of 2)
+    # over the N sets are comprehensions and maps, not Python statements per set)
     entries = [p.__dict__.get("_batch_row") or _batch_row(p) for p in plist]
     rows, table_of = zip(*entries, strict=True)
     matrix = np.array(rows)
@@ -674,7 +674,6 @@ def _run(
     param_level: str = "param",
     layout: str = "auto",
 ) -> BatchResult:
-
     if outputs not in {"summary", "full"}:
         raise InputError(f"outputs {outputs!r}: expected 'summary' or 'full'")
     integrator_code, use_measured, on_infeasible_code = option_codes(
