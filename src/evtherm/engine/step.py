@@ -1556,31 +1556,28 @@ def row_demand(
     Returns ``(mode, btms_heat_W, btms_elec_W, ua_total, ua_temp_sum, force_N, current_A,
     feasible, u_oc_V, r_batt, r_heat, resistance_factor, air_density)``."""
     ua = c[K_UA * stride + lane]
-    if general:
-        if no_btms:
-            # heat_on = -inf and cool_on = inf in every lane of the caller: the thermostat
-            # stays off, and these are btms_terms of the off mode, to the bit
-            btms_heat, btms_elec, ua_total, ua_temp_sum = btms_terms(
-                MODE_OFF, ambient, ua, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-            )
-        else:
-            mode = thermostat(
-                mode, temperature, btms_enable, c[K_HEAT_ON * stride + lane],
-                c[K_HEAT_OFF * stride + lane], c[K_COOL_ON * stride + lane],
-                c[K_COOL_OFF * stride + lane],
-            )  # fmt: skip
-            btms_heat, btms_elec, ua_total, ua_temp_sum = btms_terms(
-                mode, ambient, ua, c[K_HEAT_W * stride + lane], c[K_HEAT_ELEC * stride + lane],
-                c[K_COOL_W * stride + lane], c[K_COOL_ELEC * stride + lane],
-                c[K_UA_COOL * stride + lane], c[K_UA_COOL_SINK * stride + lane],
-            )  # fmt: skip
-        road_load = c[K_ROAD * stride + lane] != 0.0
-        load_b = c[K_LOAD_B * stride + lane]
+    if general and not no_btms:
+        mode = thermostat(
+            mode, temperature, btms_enable, c[K_HEAT_ON * stride + lane],
+            c[K_HEAT_OFF * stride + lane], c[K_COOL_ON * stride + lane],
+            c[K_COOL_OFF * stride + lane],
+        )  # fmt: skip
+        btms_heat, btms_elec, ua_total, ua_temp_sum = btms_terms(
+            mode, ambient, ua, c[K_HEAT_W * stride + lane], c[K_HEAT_ELEC * stride + lane],
+            c[K_COOL_W * stride + lane], c[K_COOL_ELEC * stride + lane],
+            c[K_UA_COOL * stride + lane], c[K_UA_COOL_SINK * stride + lane],
+        )  # fmt: skip
     else:
-        # the mode stays off
+        # the mode stays off: without general no run can switch its BTMS on, with no_btms
+        # (heat_on = -inf, cool_on = inf in every run of the caller) neither; these are
+        # btms_terms of the off mode, the thermostat's own result there, to the bit
         btms_heat, btms_elec, ua_total, ua_temp_sum = btms_terms(
             MODE_OFF, ambient, ua, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         )
+    if general:
+        road_load = c[K_ROAD * stride + lane] != 0.0
+        load_b = c[K_LOAD_B * stride + lane]
+    else:
         road_load = False
         load_b = 0.0
     r_batt = c[K_R_BATT * stride + lane]
