@@ -314,11 +314,16 @@ def inside_sensor(values):
 
 
 def cabin_start(d, start=0):
-    """The cabin's start as ``evtherm validate --hvac model`` takes it: the first reading, or
-    the ambient when the reading sits at the sensor's floor and the ambient is lower."""
+    """The cabin's start as ``evtherm validate --hvac model`` takes it: the first reading; at
+    the sensor's floor, the heater-core coolant's reading or the ambient, whichever is warmer,
+    capped at the floor (the core sits in the dashboard: a soaked cabin's temperature)."""
     first = float(d["cabin"][start])
     if first <= SENSOR_FLOOR_C + 0.05:
-        first = min(first, float(d["ambient"][start]))
+        soak = float(d["ambient"][start])
+        core = float(d["core"][start]) if "core" in d else math.nan
+        if math.isfinite(core):
+            soak = max(soak, core)
+        first = min(first, soak)
     return first
 
 

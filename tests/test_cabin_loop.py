@@ -344,6 +344,44 @@ def test_validate_starts_the_loop_at_the_logged_heater_core():
     assert without.model["heater_loop_C"][0] == -2.0
 
 
+@pytest.mark.parametrize(
+    ("core_C", "expected_C"),
+    [
+        (None, -2.0),  # no core channel: soaked at the ambient
+        (np.nan, -2.0),  # a core channel without a reading at the start: the same
+        (-6.0, -2.0),  # a core colder than the air (a stale reading): the ambient
+        (4.5, 4.5),  # a soak warmer than the air (a garage): the core's coolant
+        (55.0, 10.0),  # a loop still hot from an earlier trip: at most the sensor's floor
+    ],
+)
+def test_validate_starts_a_cabin_read_at_the_floor_at_its_soak(core_C, expected_C):
+    """A cabin sensor at its floor bounds the cabin from above only: ``validate --hvac
+    model`` starts it at the heater core's coolant (in the dashboard) when that is warmer
+    than the ambient, else at the ambient, and never above the floor."""
+    from evtherm.io.arrays import DriveArrays
+    from evtherm.validate import validate_drive
+
+    t = np.arange(0.0, 60.0, 1.0)
+    n = t.size
+    cabin = np.full(n, 10.0)  # the i3 sensor's floor at the start, then readings above it
+    cabin[30:] = 12.0
+    fields = dict(name="d", time_s=t, speed_mps=np.full(n, 10.0), accel_mps2=np.zeros(n),
+                  grade=np.zeros(n), ambient_C=np.full(n, -2.0), cabin_C=cabin,
+                  temperature_C=np.full(n, 10.0), soc_pct=np.full(n, 80.0),
+                  meta={"cabin_sensor_range_C": [10.0, 39.8]})  # fmt: skip
+    if core_C is not None:
+        fields["heater_core_C"] = np.full(n, core_C)
+    result = validate_drive(DriveArrays(**fields), params(), "speed", hvac="model")
+    assert result.model["cabin_C"][0] == expected_C
+    # a first reading inside the sensor's range is the state, whatever the core says
+    fields["cabin_C"] = np.full(n, 14.0)
+    fields["heater_core_C"] = np.full(n, 4.5)
+    assert (
+        validate_drive(DriveArrays(**fields), params(), "speed", hvac="model").model["cabin_C"][0]
+        == 14.0
+    )
+
+
 @pytest.mark.parametrize("integrator", ["exact", "euler"])
 @pytest.mark.parametrize("outputs", ["summary", "full"])
 def test_lanes_with_the_loop_equal_the_per_run_kernel(integrator, outputs):

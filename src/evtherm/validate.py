@@ -147,10 +147,8 @@ def validate_drive(
         if d.cabin_C is not None:
             low, _high = d.meta.get("cabin_sensor_range_C", (-np.inf, np.inf))
             first = float(d.cabin_C[0])
-            # a reading at the sensor's floor is a bound: the parked cabin is at most there,
-            # taken at the ambient (soaked) when that is lower
-            if first <= low and d.ambient_C is not None:
-                first = min(first, float(d.ambient_C[0]))
+            if first <= low:
+                first = parked_cabin_C(d, first)
             values["hvac.cabin_initial_C"] = first
         if params.hvac.heater_loop and d.heater_core_C is not None:
             # the heater loop starts at the logged heater-core coolant temperature (a loop
@@ -228,6 +226,24 @@ def validate_drive(
         drive_from, metrics["temperature_rmse_C"], metrics["soc_final_error_pct"],
     )  # fmt: skip
     return DriveValidation(d.name, metrics, d.time_s, measured, model, list(result.warnings))
+
+
+def parked_cabin_C(d: DriveArrays, floor_C: float) -> float:
+    """The cabin's start when its sensor reads its floor ``floor_C`` at the first sample.
+
+    The reading is a bound: the parked cabin is at most there. Below it the best evidence is
+    the heater-core coolant (in the dashboard's HVAC box, inside the cabin: a car soaked in a
+    garage, or still warm from an earlier trip, has it above the outside air) when that is
+    logged, finite and warmer than the ambient; else the ambient (a car soaked outside).
+    Capped at the floor either way (a core still hot from an earlier trip says the loop is
+    warm, not the cabin)."""
+    soak = floor_C
+    if d.ambient_C is not None:
+        soak = float(d.ambient_C[0])
+        core = None if d.heater_core_C is None else float(d.heater_core_C[0])
+        if core is not None and math.isfinite(core):
+            soak = max(soak, core)
+    return min(floor_C, soak)
 
 
 def _hvac_metrics(d: DriveArrays, ts, model: dict, measured: dict, metrics: dict) -> None:
