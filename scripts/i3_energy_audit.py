@@ -26,7 +26,13 @@ loader only where said), and prints the tables of docs/validation.md ("The i3 en
 7. the cold road load against the time into the trip: the excess rolling resistance of the
    winter trips over the summer road load in 5-minute bins, then a warm-up of the cold term
    (a tyre and drivetrain warming over the distance driven, from a cold soak) fitted on the
-   winter fit trips against the constant cold term of item 4 on the validation trips.
+   winter fit trips against the constant cold term of item 4 on the validation trips;
+8. the pack temperature channel (session 11, issue 12's pack worst max): it reads whole
+   degrees, so two upward steps of the reading, into level ``L`` at ``t_a`` and into ``L + m``
+   at ``t_b``, mean the sensed temperature rose by ``m`` C in ``t_b - t_a``; the most a lumped
+   pack can warm in that time is its ohmic heat with the measured current and no loss at all,
+   ``sum(R(T) i^2 dt) / C`` (the preset's heat resistance and Arrhenius factor at ``L - 1``,
+   the colder end, so a larger R: an upper bound). Each trip's fastest rise against that bound.
 """
 
 from __future__ import annotations
@@ -85,6 +91,7 @@ def load(folder: Path) -> dict[str, dict]:
             "amb": _col(df, "Ambient Temperature"),
             "lin": lin,
             "ax": _col(df, "Longitudinal Acceleration"),
+            "pack": _col(df, "Battery Temperature"),
         }
         bins = np.floor(t + 1e-6).astype(int)
         bins -= bins[0]
@@ -408,7 +415,88 @@ def main(argv: list[str] | None = None) -> int:
         sub = {n: cold[n] for n in names}
         print(f"   {title}, constant cold term (item 4): {summary(sub)}; "
               + ", ".join(f"{n[4:]} {v:+.1f}" for n, v in sub.items()))  # fmt: skip
+    sensor_rises(trips)
     return 0
+
+
+def pack_heat_constants() -> tuple[float, float, float]:
+    """``(R at 25 C [ohm], heat capacity [J/K], activation energy [J/mol])`` of the
+    bmw-i3-60ah preset, read from its TOML (values, not package code)."""
+    import tomllib
+
+    path = Path(__file__).resolve().parents[1] / "src" / "evtherm" / "presets" / "bmw-i3-60ah.toml"
+    doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    return (doc["thermal"]["resistance_ohm"]["value"], doc["thermal"]["heat_capacity_J_K"]["value"],
+            doc["battery"]["activation_energy_J_mol"]["value"])  # fmt: skip
+
+
+def fastest_rise(
+    t: np.ndarray,
+    reading: np.ndarray,
+    current: np.ndarray,
+    r25: float,
+    capacity: float,
+    ea: float,
+    window_s: float = 300.0,
+) -> tuple | None:
+    """The sensed rise that beats the lumped pack's ohmic bound by the largest factor:
+    ``(factor, t_a, t_b, L, m, bound_C)`` over pairs of upward level steps at most
+    ``window_s`` apart, or None when the reading never steps up twice."""  # fmt: skip
+    whole = np.isclose(reading, np.round(reading))
+    level = np.round(reading[whole])
+    tw = t[whole]
+    up = np.flatnonzero(np.diff(level) > 0) + 1  # the first sample at each new level
+    ups = [(tw[k], level[k]) for k in up]
+    heat = np.concatenate([[0.0], np.cumsum((current * current)[:-1] * np.diff(t))])
+    best = None
+    for a in range(len(ups)):
+        for b in range(a + 1, len(ups)):
+            (ta, la), (tb, lb) = ups[a], ups[b]
+            if tb - ta > window_s:
+                break
+            m = lb - la
+            if m <= 0:  # the reading fell back in between: no net rise between the two steps
+                continue
+            cold_k = la - 1.0 + 273.15
+            r = r25 * math.exp(ea / 8.314462618 * (1.0 / cold_k - 1.0 / 298.15))
+            i_a, i_b = np.searchsorted(t, [ta, tb])
+            bound = r * (heat[i_b] - heat[i_a]) / capacity
+            factor = m / bound if bound > 0 else math.inf
+            if best is None or factor > best[0]:
+                best = (factor, ta, tb, la, m, bound)
+    return best
+
+
+#: A sensed rise more than this many times the lumped bound is beyond the fitted heat
+#: resistance's uncertainty (its 95 % interval reaches 1.39x the preset's value).
+CLEARLY = 2.0
+
+
+def sensor_rises(trips: dict) -> None:
+    print("== 8. the pack temperature channel against a lumped pack's ohmic heat (session 11)")
+    r25, capacity, ea = pack_heat_constants()
+    print(
+        f"   preset: R(25 C) {r25:.4f} ohm, C {capacity / 1e3:.0f} kJ/K, E_a {ea / 1e3:.1f} "
+        "kJ/mol; per trip the fastest sensed rise (two upward steps of the whole-degree"
+    )
+    print("   reading, at most 300 s apart) against the most the pack's own heat can give")
+    beaten = []
+    for n, tr in trips.items():
+        raw = tr["raw"]
+        if raw["pack"] is None:
+            continue
+        best = fastest_rise(tr["t10"], raw["pack"], raw["I"], r25, capacity, ea)
+        if best is None:
+            print(f"   {n[4:]}: the reading never steps up twice")
+            continue
+        factor, ta, tb, level, m, bound = best
+        if factor > CLEARLY:
+            beaten.append(n[4:])
+        print(f"   {n[4:]}: {level:.0f} -> {level + m:.0f} C in {tb - ta:.0f} s (at {ta:.0f} s); "
+              f"bound {bound:.2f} C: x{factor:.1f}")  # fmt: skip
+    print(f"   more than {CLEARLY:g}x faster than the lumped pack can warm (beyond the heat "
+          f"resistance's 95 % interval, up to 1.39x the preset's): {len(beaten)} of "
+          f"{len(trips)} trips ({', '.join(beaten)})")  # fmt: skip
 
 
 if __name__ == "__main__":
