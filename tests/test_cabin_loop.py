@@ -373,6 +373,7 @@ def test_validate_starts_a_cabin_read_at_the_floor_at_its_soak(core_C, expected_
         fields["heater_core_C"] = np.full(n, core_C)
     result = validate_drive(DriveArrays(**fields), params(), "speed", hvac="model")
     assert result.model["cabin_C"][0] == expected_C
+    assert result.metrics["cabin_initial_C"] == expected_C  # metrics.json says where
     # a first reading inside the sensor's range is the state, whatever the core says
     fields["cabin_C"] = np.full(n, 14.0)
     fields["heater_core_C"] = np.full(n, 4.5)

@@ -185,6 +185,8 @@ def validate_drive(
     metrics["hvac"] = hvac
     metrics["heater_to_pack_fraction"] = fraction
     if modelled:
+        # where the modelled cabin started (the reading, or a floor reading's soak)
+        metrics["cabin_initial_C"] = float(ts["cabin_C"].iloc[0])
         _hvac_metrics(d, ts, model, measured, metrics)
     if d.temperature_C is not None:
         err = model["temperature_C"] - d.temperature_C
