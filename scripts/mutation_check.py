@@ -637,11 +637,13 @@ MUTANTS = [
     m("L07", "loop", "src/evtherm/validate.py",
       '                values["hvac.loop_initial_C"] = core0\n', "                pass\n",
       "validate: the loop soaked, not at the logged heater core"),
-    m("L09", "loop", "src/evtherm/validate.py", "            soak = max(soak, core)\n",
-      "            pass\n", "validate: a cabin at the sensor's floor soaked at the ambient, not "
-      "at the heater core's coolant"),
-    m("L10", "loop", "src/evtherm/validate.py", "    return min(floor_C, soak)\n",
-      "    return soak\n", "validate: a cabin at the sensor's floor started above the floor"),
+    m("L09", "loop", "src/evtherm/validate.py", "for x in (d.ambient_C, d.heater_core_C) if",
+      "for x in (d.ambient_C,) if", "validate: a cabin at the sensor's floor soaked at the "
+      "ambient, not at the heater core's coolant"),
+    m("L10", "loop", "src/evtherm/validate.py",
+      "    return min(floor_C, max(evidence)) if evidence else floor_C\n",
+      "    return max(evidence) if evidence else floor_C\n",
+      "validate: a cabin at the sensor's floor started above the floor"),
     m("L08", "loop", LOOP, "        loop_C = ambient_C[0]\n", "        loop_C = cabin_C\n",
       "the loop starts at the cabin, not soaked at the first ambient"),
     # --- the heater loop's automatic blower (issue 12, hvac.blower_conductance_W_K) ---------

@@ -239,13 +239,9 @@ def parked_cabin_C(d: DriveArrays, floor_C: float) -> float:
     logged, finite and warmer than the ambient; else the ambient (a car soaked outside).
     Capped at the floor either way (a core still hot from an earlier trip says the loop is
     warm, not the cabin)."""
-    soak = floor_C
-    if d.ambient_C is not None:
-        soak = float(d.ambient_C[0])
-        core = None if d.heater_core_C is None else float(d.heater_core_C[0])
-        if core is not None and math.isfinite(core):
-            soak = max(soak, core)
-    return min(floor_C, soak)
+    evidence = [float(x[0]) for x in (d.ambient_C, d.heater_core_C) if x is not None]
+    evidence = [x for x in evidence if math.isfinite(x)]
+    return min(floor_C, max(evidence)) if evidence else floor_C
 
 
 def _hvac_metrics(d: DriveArrays, ts, model: dict, measured: dict, metrics: dict) -> None:
