@@ -78,6 +78,7 @@ IDENT = "src/evtherm/identify/thermal.py"
 CABIN = "src/evtherm/cabin.py"
 BATCH = "src/evtherm/batch.py"
 GUARDS = "src/evtherm/guards.py"
+VALIDATE = "src/evtherm/validate.py"
 
 #: The tests each group runs (the reference tests first: they are the fast killers).
 GROUP_TESTS = {
@@ -128,6 +129,9 @@ GROUP_TESTS = {
     # the lanes' histories (session 8): the rows a block stores by its version, lean blocks
     # with histories; the filling of rows zero-read by a grade file
     "histories": ["tests/test_batch_lanes.py", "tests/test_robustness.py"],
+    # the temperature channel's own limits in validate (session 11): its step, the rises
+    # faster than the lumped pack's heat bound (written out in the tests)
+    "sensor": ["tests/test_validate.py"],
 }  # fmt: skip
 
 MUTANTS = [
@@ -755,6 +759,18 @@ MUTANTS = [
       "        _advance_state(state, config, dt, exact, 0.5 * (previous + speed))\n",
       "        _advance_state(state, config, dt, exact, speed)\n",
       "online interval distance at the new sample's speed"),
+    # --- the temperature channel's own limits (session 11, evtherm.validate) --------------
+    m("G01", "sensor", VALIDATE, "                r_max * factor_t * (i2[jb] - i2[ja])\n",
+      "                r_max * (i2[jb] - i2[ja])\n",
+      "sensor: the heat bound without the Arrhenius factor at the colder end"),
+    m("G02", "sensor", VALIDATE,
+      "                + (gain_W + th.conductance_W_K * warm_air) * span\n",
+      "                + gain_W * span\n", "sensor: the heat bound without the warmer air's heat"),
+    m("G03", "sensor", VALIDATE, "    for step in RESOLUTIONS_C:\n",
+      "    for step in RESOLUTIONS_C[::-1]:\n",
+      "sensor: the finest grid taken first (every channel reads in 0.1 C)"),
+    m("G04", "sensor", VALIDATE, "            if ratio > FAST_RISE_FACTOR:\n",
+      "            if ratio > 0.5:\n", "sensor: a rise flagged at half the bound"),
     # --- the loop's versions and the batch's constant rows (session 4) ----------------------
     m("K01", "versions", LOOP,
       "        & (np.asarray(vehicle[V_ROAD_LOAD]) <= 0.0)\n",

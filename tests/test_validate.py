@@ -63,3 +63,96 @@ def test_bad_mode_is_an_input_error():
     d, params = _self_drive()
     with pytest.raises(InputError, match="drive.from"):
         validate_drive(d, params, "voltage")
+
+
+# --- the temperature channel's own limits (session 11) -------------------------------------
+def _sensor_params(resistance_ohm=0.1, capacity_J_K=200000.0):
+    """A pack whose heat is the ohmic term alone (no entropic heat, no offset, E_a = 0)."""
+    return load_params("paper-table2").with_values(
+        {"thermal.resistance_ohm": resistance_ohm, "thermal.heat_capacity_J_K": capacity_J_K,
+         "thermal.entropic_V_K": 0.0, "thermal.heat_offset_W": 0.0,
+         "thermal.conductance_W_K": 10.0, "battery.activation_energy_J_mol": 0.0}
+    )  # fmt: skip
+
+
+def test_the_temperature_channels_step_is_found():
+    from evtherm.validate import temperature_resolution_C
+
+    rng = np.random.default_rng(3)
+    whole = np.repeat([20.0, 21.0, 22.0, 21.0], 50)
+    ramped = whole.copy()
+    ramped[49:52] = [20.25, 20.5, 20.75]  # a logger's ramp between two levels: off the grid
+    assert temperature_resolution_C(whole) == 1.0
+    assert temperature_resolution_C(ramped) == 1.0
+    assert temperature_resolution_C(np.repeat([20.0, 20.5, 21.0, 20.5], 50)) == 0.5
+    assert temperature_resolution_C(20.0 + rng.normal(0.0, 0.3, 400)) is None  # continuous
+    assert temperature_resolution_C(np.full(100, 20.0)) is None  # a channel that never moves
+
+
+@pytest.mark.parametrize(("step_s", "flagged"), [(10.0, True), (200.0, False)])
+def test_a_rise_faster_than_the_packs_own_heat_is_flagged(step_s, flagged):
+    """Steps 20 -> 21 -> 22 C of a whole-degree reading, ``step_s`` apart, under a constant
+    current I: the most the pack can warm between the two upward steps is R I^2 step_s / C
+    (ohmic heat only, no loss; written out here), so the rise of 1 C is 1/(that) times it."""
+    from evtherm.validate import fast_sensed_rises
+
+    r_ohm, c_j_k, current = 0.1, 200000.0, 100.0
+    t = np.arange(0.0, 3.0 * step_s, 0.5)
+    reading = np.where(t < step_s, 20.0, np.where(t < 2.0 * step_s, 21.0, 22.0))
+    rises = fast_sensed_rises(t, reading, np.full(t.size, current), _sensor_params(r_ohm, c_j_k),
+                              1.0, ambient_C=np.full(t.size, 5.0))  # fmt: skip
+    bound = r_ohm * current**2 * step_s / c_j_k  # 0.05 C in 10 s, 1.0 C in 200 s
+    if not flagged:
+        assert rises == []  # a rise of 1 C against a bound of 1 C: a pack can do that
+        return
+    (rise,) = rises
+    assert rise["start_s"] == step_s and rise["end_s"] == 2.0 * step_s
+    assert rise["rise_C"] == 1.0
+    assert rise["bound_C"] == pytest.approx(bound, rel=1e-12)
+    assert rise["factor"] == pytest.approx(1.0 / bound, rel=1e-12)
+
+
+def test_warm_air_and_the_arrhenius_factor_raise_the_bound():
+    """The bound takes every heat the pack can get: air warmer than the pack adds UA (T_amb -
+    T) over the span, and the resistance is the Arrhenius one at the colder end."""
+    from evtherm.validate import fast_sensed_rises
+
+    t = np.arange(0.0, 30.0, 0.5)
+    reading = np.where(t < 10.0, 20.0, np.where(t < 20.0, 21.0, 22.0))
+    i = np.full(t.size, 100.0)
+    base = _sensor_params()
+    ea = 30000.0
+    hot = fast_sensed_rises(t, reading, i, base, 1.0, ambient_C=np.full(t.size, 40.0))
+    cold_r = fast_sensed_rises(
+        t, reading, i, base.with_values({"battery.activation_energy_J_mol": ea}), 1.0
+    )
+    ohmic = 0.1 * 100.0**2 * 10.0  # J over the 10 s between the steps
+    # the colder end is 21 - 1 = 20 C, the air at 40 C: 10 W/K * 20 K more heat
+    assert hot[0]["bound_C"] == pytest.approx((ohmic + 10.0 * 20.0 * 10.0) / 200000.0, rel=1e-12)
+    factor = np.exp(ea / 8.314 * (1.0 / (20.0 + 273.0) - 1.0 / (25.0 + 273.0)))
+    assert cold_r[0]["bound_C"] == pytest.approx(ohmic * factor / 200000.0, rel=1e-12)
+
+
+def test_validate_reports_the_channels_step_and_a_fast_rise():
+    """``metrics.json`` gets the step and the fast rises, with a warning that says where."""
+    d, params = _self_drive()
+    m = validate_drive(d, params, "current").metrics
+    assert m["temperature_resolution_C"] is None  # the reference drive reads continuously
+    assert "temperature_fast_rises" not in m
+    # a whole-degree channel that sits at 22 C but for 23 C from 600 s and 24 C from 605 s
+    # to 700 s: 1 C in 5 s, far more than the reference drive's current can heat the pack by
+    stepped = np.full(d.time_s.size, 22.0)
+    stepped[(d.time_s >= 600.0) & (d.time_s < 700.0)] = 23.0
+    stepped[(d.time_s >= 605.0) & (d.time_s < 700.0)] = 24.0
+    d.temperature_C = stepped
+    k = int(np.searchsorted(d.time_s, 600.0))
+    result = validate_drive(d, params, "current")
+    m = result.metrics
+    assert m["temperature_resolution_C"] == 1.0
+    assert m["temperature_fast_rises"] >= 1
+    fastest = m["temperature_fastest_rise"]
+    assert (fastest["start_s"], fastest["end_s"], fastest["rise_C"]) == (600.0, 605.0, 1.0)
+    assert fastest["factor"] > 2.0 and fastest["model_error_C"] == pytest.approx(
+        result.model["temperature_C"][k + 5] - 24.0
+    )
+    assert any("rises" in w and "lumped pack cannot follow" in w for w in result.warnings)

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .constants import KELVIN_OFFSET
 from .cycles import drive_cycle
 from .engine.layout import uses_measured_current
 from .errors import InputError
@@ -59,6 +60,17 @@ HVAC_MODES = ("logged", "model")
 HVAC_METRIC_KEYS = (
     "cabin_rmse_C", "heater_rmse_pct_of_mean", "hvac_energy_error_pct", "heater_core_rmse_C",
 )  # fmt: skip
+
+
+#: Grid steps [C] tried, coarsest first, for a temperature channel that reads in steps.
+RESOLUTIONS_C = (1.0, 0.5, 0.25, 0.2, 0.1)
+#: Share of the readings on a step's grid for the channel to count as reading in that step
+#: (the i3 logs ramp between whole degrees over a few samples: about 95 % sit on the grid).
+ON_GRID_SHARE = 0.9
+#: A sensed rise this many times what the pack's own heat can give is reported.
+FAST_RISE_FACTOR = 2.0
+#: Two steps of the reading at most this far apart make a sensed rise [s].
+FAST_RISE_WINDOW_S = 300.0
 
 
 @dataclass
@@ -188,6 +200,7 @@ def validate_drive(
         # where the modelled cabin started (the reading, or a floor reading's soak)
         metrics["cabin_initial_C"] = float(ts["cabin_C"].iloc[0])
         _hvac_metrics(d, ts, model, measured, metrics)
+    notes: list[str] = []
     if d.temperature_C is not None:
         err = model["temperature_C"] - d.temperature_C
         measured["temperature_C"] = d.temperature_C
@@ -195,6 +208,7 @@ def validate_drive(
         metrics["temperature_max_abs_C"] = float(np.max(np.abs(err)))
         metrics["temperature_bias_C"] = float(np.mean(err))
         metrics["temperature_final_error_C"] = float(err[-1])
+        _sensor_metrics(d, params, err, metrics, notes)
     if d.soc_pct is not None:
         measured["soc_pct"] = d.soc_pct
         metrics["soc_final_error_pct"] = float(model["soc_pct"][-1] - d.soc_pct[-1])
@@ -227,7 +241,137 @@ def validate_drive(
         "validated %s from %s: temperature RMSE %s C, final SOC error %s pts", d.name,
         drive_from, metrics["temperature_rmse_C"], metrics["soc_final_error_pct"],
     )  # fmt: skip
-    return DriveValidation(d.name, metrics, d.time_s, measured, model, list(result.warnings))
+    return DriveValidation(d.name, metrics, d.time_s, measured, model, [*result.warnings, *notes])
+
+
+def _sensor_metrics(d: DriveArrays, params: Params, err, metrics: dict, notes: list) -> None:
+    """What the temperature channel itself limits: its step (``temperature_resolution_C``;
+    a uniform rounding error alone gives an RMSE of step/sqrt(12)) and its rises faster than
+    the lumped pack can warm (``temperature_fast_rises``, the fastest in
+    ``temperature_fastest_rise`` with the model's error at its end), with a warning."""
+    step = temperature_resolution_C(d.temperature_C)
+    metrics["temperature_resolution_C"] = step
+    if step is None or d.current_A is None:
+        return
+    heat = None
+    fraction = params.hvac.heater_to_pack_fraction
+    if fraction > 0.0 and d.heater_power_W is not None:
+        heat = fraction * np.clip(d.heater_power_W, 0.0, None)
+    rises = fast_sensed_rises(
+        d.time_s, d.temperature_C, d.current_A, params, step, d.ambient_C, heat
+    )
+    metrics["temperature_fast_rises"] = len(rises)
+    if not rises:
+        return
+    fastest = dict(rises[0])
+    j = int(np.searchsorted(d.time_s, fastest["end_s"]))
+    fastest["model_error_C"] = float(err[min(j, err.size - 1)])
+    metrics["temperature_fastest_rise"] = fastest
+    notes.append(
+        f"the measured temperature rises {fastest['rise_C']:g} C in "
+        f"{fastest['end_s'] - fastest['start_s']:.0f} s at {fastest['start_s']:.0f} s, "
+        f"{fastest['factor']:.1f}x the most the pack's own heat can give "
+        f"({fastest['bound_C']:.2f} C; {len(rises)} such rise(s)): the sensor reads a place "
+        "that warms faster than the pack's mean, which a lumped pack cannot follow (the "
+        f"model's error there: {fastest['model_error_C']:+.2f} C)"
+    )
+
+
+def temperature_resolution_C(reading_C: np.ndarray) -> float | None:
+    """The step a temperature channel reads in [C] (the i3's: 1.0), or None when it is not
+    one of :data:`RESOLUTIONS_C`: the coarsest step with :data:`ON_GRID_SHARE` of the finite
+    readings on its grid, when the channel moves at all."""
+    x = np.asarray(reading_C, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size < 2 or np.ptp(x) == 0.0:
+        return None
+    for step in RESOLUTIONS_C:
+        on_grid = np.abs(x / step - np.round(x / step)) < 1e-6
+        if np.mean(on_grid) >= ON_GRID_SHARE:
+            return step
+    return None
+
+
+def fast_sensed_rises(
+    time_s: np.ndarray,
+    reading_C: np.ndarray,
+    current_A: np.ndarray,
+    params: Params,
+    step_C: float,
+    ambient_C: np.ndarray | float | None = None,
+    heat_W: np.ndarray | None = None,
+) -> list[dict]:
+    """Rises of a stepped temperature reading faster than the lumped pack can warm.
+
+    Two upward steps of the reading, into level ``L`` at ``t_a`` and later into ``L + m``
+    (``m > 0``, at most :data:`FAST_RISE_WINDOW_S` apart), mean the sensed temperature rose by
+    ``m`` between them. The most the pack of ``params`` can warm from ``t_a`` to ``t_b`` is
+    every heat its balance can receive, with no loss: the ohmic heat at the largest
+    resistance the pack has there (``thermal.resistance_ohm`` times the Arrhenius factor at
+    ``L - step_C``, the colder end, times the largest resistance-SOC factor), the entropic
+    heat's magnitude, a negative ``thermal.heat_offset_W`` and the ambient's heat when the air
+    is warmer than ``L - step_C``, and ``heat_W`` (a measured heat input), over the heat
+    capacity. Each rise above :data:`FAST_RISE_FACTOR` times that bound, the fastest first:
+    ``{"start_s", "end_s", "rise_C", "bound_C", "factor"}``, for each level reached (the
+    fastest way up to it)."""
+    from .battery import arrhenius_factor
+
+    t = np.asarray(time_s, dtype=float)
+    x = np.asarray(reading_C, dtype=float)
+    i = np.nan_to_num(np.asarray(current_A, dtype=float))
+    grid = np.isfinite(x) & (np.abs(x / step_C - np.round(x / step_C)) < 1e-6)
+    idx = np.flatnonzero(grid)
+    if idx.size < 2:
+        return []
+    level = np.round(x[idx] / step_C)
+    up = idx[1:][np.diff(level) > 0]  # the first sample on each higher level
+    if up.size < 2:
+        return []
+    th, bat = params.thermal, params.battery
+    soc_factor = bat.resistance_soc()[1]
+    r_max = th.resistance_ohm * (float(np.max(soc_factor)) if soc_factor.size else 1.0)
+    dt = np.diff(t)
+    i2 = np.concatenate([[0.0], np.cumsum((i * i)[:-1] * dt)])
+    ia = np.concatenate([[0.0], np.cumsum(np.abs(i)[:-1] * dt)])
+    q = np.zeros_like(t) if heat_W is None else np.clip(np.nan_to_num(heat_W), 0.0, None)
+    qi = np.concatenate([[0.0], np.cumsum(q[:-1] * dt)])
+    if ambient_C is None:
+        amb = np.full_like(t, -np.inf)
+    else:
+        amb = np.nan_to_num(np.broadcast_to(np.asarray(ambient_C, dtype=float), t.shape),
+                            nan=-np.inf)  # fmt: skip
+    gain_W = max(-th.heat_offset_W, 0.0)
+    found: dict[float, dict] = {}
+    for a in range(up.size):
+        ja = up[a]
+        cold = x[ja] - step_C
+        factor_t = float(
+            arrhenius_factor(cold, bat.activation_energy_J_mol, bat.reference_temperature_C)
+        )
+        for b in range(a + 1, up.size):
+            jb = up[b]
+            span = t[jb] - t[ja]
+            if span > FAST_RISE_WINDOW_S:
+                break
+            rise = x[jb] - x[ja]
+            if rise <= 0.0:  # the reading fell back in between
+                continue
+            warm_air = max(float(np.max(amb[ja : jb + 1])) - cold, 0.0)
+            heat_J = (
+                r_max * factor_t * (i2[jb] - i2[ja])
+                + abs(th.entropic_V_K) * (x[jb] + KELVIN_OFFSET) * (ia[jb] - ia[ja])
+                + (gain_W + th.conductance_W_K * warm_air) * span
+                + (qi[jb] - qi[ja])
+            )
+            bound = heat_J / th.heat_capacity_J_K
+            ratio = rise / bound if bound > 0.0 else math.inf
+            if ratio > FAST_RISE_FACTOR:
+                best = found.get(x[jb])
+                if best is None or ratio > best["factor"]:
+                    found[x[jb]] = {"start_s": float(t[ja]), "end_s": float(t[jb]),
+                                    "rise_C": float(rise), "bound_C": float(bound),
+                                    "factor": float(ratio)}  # fmt: skip
+    return sorted(found.values(), key=lambda r: -r["factor"])
 
 
 def parked_cabin_C(d: DriveArrays, floor_C: float) -> float:

@@ -330,6 +330,9 @@ def cmd_validate(args) -> int:
     write_outputs(out, writers)
     if not args.quiet:
         print(format_metrics(results, summary))
+        for r in results:
+            for w in r.warnings:
+                print(f"warning: {r.name}: {w}")
         print(f"wrote {len(writers)} file(s) to {out}/")
     return EXIT_OK
 
