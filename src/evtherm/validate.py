@@ -309,11 +309,11 @@ def fast_sensed_rises(
     every heat its balance can receive, with no loss: the ohmic heat at the largest
     resistance the pack has there (``thermal.resistance_ohm`` times the Arrhenius factor at
     ``L - step_C``, the colder end, times the largest resistance-SOC factor), the entropic
-    heat's magnitude, a negative ``thermal.heat_offset_W`` and the ambient's heat when the air
-    is warmer than ``L - step_C``, and ``heat_W`` (a measured heat input), over the heat
-    capacity. Each rise above :data:`FAST_RISE_FACTOR` times that bound, the fastest first:
-    ``{"start_s", "end_s", "rise_C", "bound_C", "factor"}``, for each level reached (the
-    fastest way up to it)."""
+    heat's magnitude, a negative ``thermal.heat_offset_W``, the BTMS heater when it has one,
+    the ambient's heat when the air is warmer than ``L - step_C``, and ``heat_W`` (a measured
+    heat input), over the heat capacity. Each rise above :data:`FAST_RISE_FACTOR` times that
+    bound, the fastest first: ``{"start_s", "end_s", "rise_C", "bound_C", "factor"}``, for
+    each level reached (the fastest way up to it)."""
     from .battery import arrhenius_factor
 
     t = np.asarray(time_s, dtype=float)
@@ -340,7 +340,9 @@ def fast_sensed_rises(
     else:
         amb = np.nan_to_num(np.broadcast_to(np.asarray(ambient_C, dtype=float), t.shape),
                             nan=-np.inf)  # fmt: skip
-    gain_W = max(-th.heat_offset_W, 0.0)
+    btms = params.btms
+    btms_heat_W = btms.heating_power_W if btms.heating_setpoint_C is not None else 0.0
+    gain_W = max(-th.heat_offset_W, 0.0) + max(btms_heat_W, 0.0)
     found: dict[float, dict] = {}
     for a in range(up.size):
         ja = up[a]
@@ -359,7 +361,7 @@ def fast_sensed_rises(
             warm_air = max(float(np.max(amb[ja : jb + 1])) - cold, 0.0)
             heat_J = (
                 r_max * factor_t * (i2[jb] - i2[ja])
-                + abs(th.entropic_V_K) * (x[jb] + KELVIN_OFFSET) * (ia[jb] - ia[ja])
+                + abs(th.entropic_V_K) * (x[jb] + step_C + KELVIN_OFFSET) * (ia[jb] - ia[ja])
                 + (gain_W + th.conductance_W_K * warm_air) * span
                 + (qi[jb] - qi[ja])
             )
