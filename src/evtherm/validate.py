@@ -208,7 +208,7 @@ def validate_drive(
         metrics["temperature_max_abs_C"] = float(np.max(np.abs(err)))
         metrics["temperature_bias_C"] = float(np.mean(err))
         metrics["temperature_final_error_C"] = float(err[-1])
-        _sensor_metrics(d, params, err, metrics, notes)
+        _sensor_metrics(d, params, ts, err, metrics, notes)
     if d.soc_pct is not None:
         measured["soc_pct"] = d.soc_pct
         metrics["soc_final_error_pct"] = float(model["soc_pct"][-1] - d.soc_pct[-1])
@@ -244,7 +244,7 @@ def validate_drive(
     return DriveValidation(d.name, metrics, d.time_s, measured, model, [*result.warnings, *notes])
 
 
-def _sensor_metrics(d: DriveArrays, params: Params, err, metrics: dict, notes: list) -> None:
+def _sensor_metrics(d: DriveArrays, params: Params, ts, err, metrics: dict, notes: list) -> None:
     """What the temperature channel itself limits: its step (``temperature_resolution_C``;
     a uniform rounding error alone gives an RMSE of step/sqrt(12)) and its rises faster than
     the lumped pack can warm (``temperature_fast_rises``, the fastest in
@@ -253,10 +253,10 @@ def _sensor_metrics(d: DriveArrays, params: Params, err, metrics: dict, notes: l
     metrics["temperature_resolution_C"] = step
     if step is None or d.current_A is None:
         return
-    heat = None
-    fraction = params.hvac.heater_to_pack_fraction
-    if fraction > 0.0 and d.heater_power_W is not None:
-        heat = fraction * np.clip(d.heater_power_W, 0.0, None)
+    # the heat the run itself put into the pack from outside: the heater's share (or the
+    # drive's heat channel), the BTMS heating and the coolant's conduction, where positive
+    outside = ("heat_to_pack_W", "heat_btms_W", "heat_coolant_W")
+    heat = sum(np.clip(ts[c].to_numpy(), 0.0, None) for c in outside)
     rises = fast_sensed_rises(
         d.time_s, d.temperature_C, d.current_A, params, step, d.ambient_C, heat
     )
@@ -277,6 +277,11 @@ def _sensor_metrics(d: DriveArrays, params: Params, err, metrics: dict, notes: l
     )
 
 
+def _on_grid(x: np.ndarray, step_C: float) -> np.ndarray:
+    """The readings that lie on the grid of ``step_C`` (to 1e-6 of a step)."""
+    return np.abs(x / step_C - np.round(x / step_C)) < 1e-6
+
+
 def temperature_resolution_C(reading_C: np.ndarray) -> float | None:
     """The step a temperature channel reads in [C] (the i3's: 1.0), or None when it is not
     one of :data:`RESOLUTIONS_C`: the coarsest step with :data:`ON_GRID_SHARE` of the finite
@@ -286,8 +291,7 @@ def temperature_resolution_C(reading_C: np.ndarray) -> float | None:
     if x.size < 2 or np.ptp(x) == 0.0:
         return None
     for step in RESOLUTIONS_C:
-        on_grid = np.abs(x / step - np.round(x / step)) < 1e-6
-        if np.mean(on_grid) >= ON_GRID_SHARE:
+        if np.mean(_on_grid(x, step)) >= ON_GRID_SHARE:
             return step
     return None
 
@@ -309,17 +313,18 @@ def fast_sensed_rises(
     every heat its balance can receive, with no loss: the ohmic heat at the largest
     resistance the pack has there (``thermal.resistance_ohm`` times the Arrhenius factor at
     ``L - step_C``, the colder end, times the largest resistance-SOC factor), the entropic
-    heat's magnitude, a negative ``thermal.heat_offset_W``, the BTMS heater when it has one,
-    the ambient's heat when the air is warmer than ``L - step_C``, and ``heat_W`` (a measured
-    heat input), over the heat capacity. Each rise above :data:`FAST_RISE_FACTOR` times that
-    bound, the fastest first: ``{"start_s", "end_s", "rise_C", "bound_C", "factor"}``, for
-    each level reached (the fastest way up to it)."""
+    heat's magnitude, a negative ``thermal.heat_offset_W``, the ambient's heat when the air
+    is warmer than ``L - step_C``, and ``heat_W`` (heat into the pack from outside it: the
+    heater's share, a BTMS heater, a drive's heat channel), over the heat capacity. Each
+    rise above :data:`FAST_RISE_FACTOR` times that bound, the fastest first: ``{"start_s",
+    "end_s", "rise_C", "bound_C", "factor"}``, for each level reached (the fastest way up to
+    it)."""
     from .battery import arrhenius_factor
 
     t = np.asarray(time_s, dtype=float)
     x = np.asarray(reading_C, dtype=float)
     i = np.nan_to_num(np.asarray(current_A, dtype=float))
-    grid = np.isfinite(x) & (np.abs(x / step_C - np.round(x / step_C)) < 1e-6)
+    grid = np.isfinite(x) & _on_grid(x, step_C)
     idx = np.flatnonzero(grid)
     if idx.size < 2:
         return []
@@ -340,9 +345,7 @@ def fast_sensed_rises(
     else:
         amb = np.nan_to_num(np.broadcast_to(np.asarray(ambient_C, dtype=float), t.shape),
                             nan=-np.inf)  # fmt: skip
-    btms = params.btms
-    btms_heat_W = btms.heating_power_W if btms.heating_setpoint_C is not None else 0.0
-    gain_W = max(-th.heat_offset_W, 0.0) + max(btms_heat_W, 0.0)
+    gain_W = max(-th.heat_offset_W, 0.0)
     found: dict[float, dict] = {}
     for a in range(up.size):
         ja = up[a]
